@@ -1,0 +1,67 @@
+"""The `labrig` command: parse arguments, dispatch, and turn every user error into one line.
+
+Start-up stays light: command modules import numpy, numba, h5py, Qt or nidaqmx inside the
+function that runs the command, never at module level, so `labrig --help` is instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from drivers.errors import ConfigError, DriverError, LabrigError, LimitError
+from labrig import __version__
+from labrig.cli import config_cmd
+
+# Exit codes, shared by every command.
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+COMMANDS = (config_cmd,)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error instead of the usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="labrig",
+        description="Drive, measure, record and analyse the friction-inertial rotary piezo bench.",
+    )
+    parser.add_argument("--version", action="version", version=f"labrig {__version__}")
+    sub = parser.add_subparsers(title="commands", metavar="COMMAND", parser_class=_Parser)
+    for command in COMMANDS:
+        command.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "run"):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return int(args.run(args))
+    except (ConfigError, LimitError) as exc:
+        return _fail(exc, EXIT_BAD_INPUT)
+    except (DriverError, LabrigError) as exc:
+        return _fail(exc, EXIT_FAILED)
+    except KeyboardInterrupt:
+        print("labrig: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _fail(exc: Exception, code: int) -> int:
+    message = " ".join(str(exc).split())  # one line, whatever the exception carried
+    print(f"labrig: error: {message}", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

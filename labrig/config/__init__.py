@@ -1,0 +1,54 @@
+"""Rig configs: load and validate a TOML file into a `RigConfig`, and write one back."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from drivers.errors import ConfigError
+from labrig.config.resolve import check_rig, to_toml
+from labrig.config.schema import (
+    AmplifierConfig,
+    DaqConfig,
+    RigConfig,
+    SensorConfig,
+    SimConfig,
+    SpaConfig,
+)
+from labrig.config.validate import build
+
+__all__ = [
+    "AmplifierConfig",
+    "DaqConfig",
+    "RigConfig",
+    "SensorConfig",
+    "SimConfig",
+    "SpaConfig",
+    "load_rig",
+    "read_toml",
+    "to_toml",
+]
+
+
+def read_toml(path: Path) -> dict[str, object]:
+    """Parse a TOML file; unreadable or malformed files are a one-line `ConfigError`."""
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def load_rig(path: Path | None = None) -> RigConfig:
+    """The rig config in ``path``, validated; the simulated paper bench when None."""
+    if path is None:
+        config = RigConfig()
+        check_rig(config, "(default rig)")
+        return config
+    config = build(RigConfig, read_toml(path), str(path))
+    check_rig(config, str(path))
+    return config

@@ -1,0 +1,96 @@
+"""The rig config: which device is which, and every number the bench depends on.
+
+One frozen dataclass per TOML section. Defaults are the simulated paper bench, and
+`configs/sim.toml` spells the same values out (a test keeps the two equal). Values marked
+"confirm on the unit" in `configs/bench-ni6733.toml` are guesses from sibling devices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from labrig.config.validate import limits
+
+
+def _opt(default: Any, **kw: Any) -> Any:
+    return field(default=default, metadata=limits(**kw))
+
+
+@dataclass(frozen=True)
+class DaqConfig:
+    backend: str = _opt("sim", choices=("sim", "nidaqmx"))
+    device: str = _opt("Dev1", doc="NI device name as in NI MAX")
+    drive_channels: tuple[str, ...] = _opt(("ao0",), doc="AO channels feeding the amplifier")
+    rate_hz: float = _opt(1_000_000.0, gt=0, doc="AO sample clock, Hz")
+    grpc_target: str | None = _opt(None, doc="host:port of NI gRPC Device Server, or unset")
+    start_trigger: str | None = _opt(None, doc="digital edge that starts the AO, e.g. /Dev1/PFI0")
+    export_start_trigger: str | None = _opt(None, doc="terminal that gets the AO start trigger")
+
+
+@dataclass(frozen=True)
+class AmplifierConfig:
+    backend: str = _opt("sim", choices=("sim", "mx200"))
+    gain_v_per_v: float = _opt(20.0, gt=0, doc="V/V")
+    input_min_v: float = _opt(-10.0)
+    input_max_v: float = _opt(10.0)
+    output_min_v: float = _opt(0.0)
+    output_max_v: float = _opt(200.0)
+    peak_current_a: float = _opt(0.2, gt=0, doc="A")
+    rms_current_a: float = _opt(0.05, gt=0, doc="A")
+    bandwidth_hz: float = _opt(200_000.0, gt=0, doc="small-signal -3 dB, Hz")
+    enable_line: str | None = _opt(None, doc="DIO line driving the amplifier enable")
+    fault_line: str | None = _opt(None, doc="DIO line reading the amplifier fault output")
+
+
+@dataclass(frozen=True)
+class SpaConfig:
+    min_v: float = _opt(-20.0, doc="lowest voltage the shear actuators may see, V")
+    max_v: float = _opt(150.0, doc="highest voltage the shear actuators may see, V")
+    capacitance_f: float = _opt(6e-9, gt=0, doc="all SPA plates in parallel, F")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    backend: str = _opt("sim", choices=("sim", "capancdt6200", "capancdt61x4", "ni-ai"))
+    model: str = _opt("capaNCDT 6200 + CS2, analog output")
+    rate_hz: float = _opt(100_000.0, gt=0, doc="samples per second")
+    range_m: float = _opt(2e-3, gt=0, doc="probe measuring range, m")
+    radius_m: float = _opt(3e-3, gt=0, doc="radius of the sensing sheet on the rotor, m")
+    averaging: int = _opt(1, ge=1, doc="readings averaged per sample")
+    noise_m: float = _opt(10e-9, ge=0, doc="simulated RMS noise, m")
+    bandwidth_hz: float = _opt(20_000.0, gt=0, doc="simulated -3 dB bandwidth, Hz")
+    sync: str = _opt("ao-start-trigger", choices=("ao-start-trigger", "software"))
+    host: str | None = _opt(None, doc="capancdt6200: controller address")
+    command_port: int = _opt(23, ge=1, le=65535)
+    data_port: int = _opt(10001, ge=1, le=65535)
+    header_order: str = _opt("count-size", choices=("count-size", "size-count"))
+    serial_port: str | None = _opt(None, doc="capancdt61x4: COM3, /dev/ttyUSB0 or a pyserial URL")
+    address: int = _opt(126, ge=0, le=126, doc="capancdt61x4 RS-485 address")
+    ai_channel: str | None = _opt(None, doc="ni-ai: physical channel, e.g. Dev2/ai0")
+    scale_m_per_v: float | None = _opt(None, doc="ni-ai: metres per volt of the analog output")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    preset: str = _opt("paper", doc="physics preset")
+    seed: int = _opt(1, ge=0, doc="seed of all simulated noise")
+    realtime: bool = _opt(False, doc="pace the simulated bench to the wall clock")
+    physics: dict[str, float] = field(
+        default_factory=dict, metadata=limits(doc="overrides of the preset's parameters")
+    )
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    name: str = _opt("simulated paper bench")
+    daq: DaqConfig = field(default_factory=DaqConfig)
+    amplifier: AmplifierConfig = field(default_factory=AmplifierConfig)
+    spa: SpaConfig = field(default_factory=SpaConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    @property
+    def uses_sim(self) -> bool:
+        """True if any device is simulated (and so the physics section matters)."""
+        return "sim" in (self.daq.backend, self.amplifier.backend, self.sensor.backend)

@@ -1,0 +1,141 @@
+"""Turn a parsed TOML table into a frozen dataclass, or fail with one precise line.
+
+Each dataclass field may carry `limits(...)` metadata. The checks are the ones a user's
+typo needs: unknown keys, missing keys, wrong types, numbers out of range, strings outside
+a fixed set. The message names file, key, value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any, TypeVar
+
+from drivers.errors import ConfigError
+
+T = TypeVar("T")
+
+
+def limits(
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    le: float | None = None,
+    choices: tuple[str, ...] | None = None,
+    doc: str = "",
+) -> dict[str, Any]:
+    """Field metadata: bounds (gt/ge/le), allowed strings, a one-line description."""
+    return {"gt": gt, "ge": ge, "le": le, "choices": choices, "doc": doc}
+
+
+def build(cls: type[T], table: Mapping[str, Any], file: str, prefix: str = "") -> T:
+    """Validate ``table`` against dataclass ``cls``.
+
+    ``file`` and the dotted key ``prefix`` ("daq.") locate each error for the user.
+    """
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"{file}: unknown key {prefix}{unknown[0]!r}; "
+            f"allowed{' in [' + prefix.rstrip('.') + ']' if prefix else ''}: {', '.join(fields)}"
+        )
+    values: dict[str, Any] = {}
+    for name, f in fields.items():
+        key = f"{file}: {prefix}{name}"
+        if name not in table:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(f"{key} is missing; expected {_describe(hints[name], f)}")
+            continue
+        if dataclasses.is_dataclass(hints[name]):
+            if not isinstance(table[name], Mapping):
+                raise ConfigError(f"{key} = {table[name]!r}: expected a [{prefix}{name}] table")
+            values[name] = build(hints[name], table[name], file, f"{prefix}{name}.")
+        else:
+            values[name] = check_value(table[name], hints[name], f, key)
+    return cls(**values)
+
+
+def check_value(value: Any, hint: Any, f: dataclasses.Field[Any], where: str) -> Any:
+    """Check one value against its type hint and limits metadata; return it normalised."""
+    allowed = _describe(hint, f)
+    ok, normalised = _coerce(value, hint)
+    if not ok:
+        raise ConfigError(f"{where} = {value!r}: expected {allowed}")
+    meta = f.metadata
+    if isinstance(normalised, int | float) and not isinstance(normalised, bool):
+        too_low = (meta.get("gt") is not None and not normalised > meta["gt"]) or (
+            meta.get("ge") is not None and not normalised >= meta["ge"]
+        )
+        too_high = meta.get("le") is not None and not normalised <= meta["le"]
+        if too_low or too_high:
+            raise ConfigError(f"{where} = {value!r} is out of range; allowed: {allowed}")
+    if isinstance(normalised, str) and meta.get("choices") and normalised not in meta["choices"]:
+        raise ConfigError(f"{where} = {value!r}; allowed: {allowed}")
+    return normalised
+
+
+def _coerce(value: Any, hint: Any) -> tuple[bool, Any]:
+    """Accept ``value`` for ``hint`` (int for float, list for tuple); say if it fits."""
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        for option in args:
+            ok, out = _coerce(value, option)
+            if ok:
+                return True, out
+        return False, value
+    if hint is type(None):
+        return value is None, value
+    if hint is bool:
+        return isinstance(value, bool), value
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool), value
+    if hint is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return math.isfinite(value), float(value)
+        return False, value
+    if hint is str:
+        return isinstance(value, str), value
+    if typing.get_origin(hint) is dict:
+        if not isinstance(value, Mapping):
+            return False, value
+        items = {k: _coerce(v, args[1]) for k, v in value.items()}
+        if not all(ok for ok, _ in items.values()):
+            return False, value
+        return True, {k: v for k, (_, v) in items.items()}
+    if typing.get_origin(hint) is tuple:
+        if not isinstance(value, list | tuple):
+            return False, value
+        listed = [_coerce(v, args[0]) for v in value]
+        if not all(ok for ok, _ in listed):
+            return False, value
+        return True, tuple(v for _, v in listed)
+    raise TypeError(f"config field type {hint!r} is not supported")
+
+
+def _describe(hint: Any, f: dataclasses.Field[Any]) -> str:
+    """Human wording of what a field accepts, e.g. 'a number > 0 (Hz)'."""
+    meta = f.metadata
+    if meta.get("choices"):
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    names = {bool: "true or false", int: "an integer", float: "a finite number", str: "a string"}
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    base = hint if not args or typing.get_origin(hint) in (tuple, dict) else args[0]
+    if typing.get_origin(base) is tuple:
+        text = "a list of strings"
+    elif typing.get_origin(base) is dict:
+        text = "a table of numbers"
+    else:
+        text = names.get(base, str(base))
+    bounds = [
+        f"{op} {meta[key]:g}"
+        for key, op in (("gt", ">"), ("ge", ">="), ("le", "<="))
+        if meta.get(key) is not None
+    ]
+    if bounds:
+        text += " " + " and ".join(bounds)
+    return text + (f" ({meta['doc']})" if meta.get("doc") else "")
