@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from typing import Any
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 from drivers.errors import ConfigError
 from labrig.config.schema import RigConfig
+
+if TYPE_CHECKING:
+    from sim_backend.physics.params import FrictionParams
 
 # Keys a real sensor backend cannot do without.
 _SENSOR_NEEDS = {
@@ -48,23 +52,28 @@ def check_rig(config: RigConfig, file: str) -> None:
 
 def _check_physics(config: RigConfig, file: str) -> None:
     """The preset exists, the overrides name real parameters, and together they are physical."""
-    from sim_backend.physics.params import PRESETS, FrictionParams
-
-    sim = config.sim
-    if sim.preset not in PRESETS:
-        raise ConfigError(
-            f"{file}: sim.preset = {sim.preset!r}; allowed: {', '.join(sorted(PRESETS))}"
-        )
-    names = [f.name for f in dataclasses.fields(FrictionParams)]
-    for key in sim.physics:
-        if key not in names:
-            raise ConfigError(
-                f"{file}: unknown key sim.physics.{key!r}; allowed: {', '.join(names)}"
-            )
     try:
-        PRESETS[sim.preset].with_values(**sim.physics)
+        physics_params(config.sim.preset, config.sim.physics)
     except ConfigError as exc:
         raise ConfigError(f"{file}: sim.physics: {exc}") from None
+
+
+def physics_params(preset: str, overrides: Mapping[str, float]) -> FrictionParams:
+    """The named physics preset with ``overrides`` applied, validated; `ConfigError` if not."""
+    from sim_backend.physics.params import PRESETS, FrictionParams
+
+    if preset not in PRESETS:
+        raise ConfigError(f"preset {preset!r} is unknown; allowed: {', '.join(sorted(PRESETS))}")
+    fields = {f.name: f for f in dataclasses.fields(FrictionParams)}
+    changes: dict[str, float | int] = {}
+    for key, value in overrides.items():
+        if key not in fields:
+            raise ConfigError(f"unknown physics parameter {key!r}; allowed: {', '.join(fields)}")
+        is_count = fields[key].type in (int, "int")
+        if is_count and not float(value).is_integer():
+            raise ConfigError(f"{key} = {value!r}: expected an integer")
+        changes[key] = int(value) if is_count else float(value)
+    return PRESETS[preset].with_values(**changes)
 
 
 def to_toml(config: RigConfig) -> str:

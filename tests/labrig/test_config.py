@@ -52,7 +52,11 @@ BAD = {
     "inverted range": ("[spa]\nmin_v = 10\nmax_v = 5\n", r"spa\.min_v = 10 must be below"),
     "missing backend key": ('[sensor]\nbackend = "capancdt6200"\n', r"sensor\.host is missing"),
     "not toml": ("[daq\n", r"not valid TOML"),
-    "unknown physics": ("[sim.physics]\nfriction = 0.1\n", r"sim\.physics\.'friction'"),
+    "unknown physics": ("[sim.physics]\nfriction = 0.1\n", r"unknown physics parameter 'friction'"),
+    "unholdable load": (
+        "[sim.physics]\nload_kg = 1e-3\npreload_n = 0.02\n",
+        r"exceeds what preload_n=0.02",
+    ),
     "section not a table": ("daq = 5\n", r"daq = 5: expected a \[daq\] table"),
 }
 

@@ -1,0 +1,70 @@
+"""Render `labrig.reproduce.Figure`s to PNG with pyqtgraph, offscreen.
+
+Figures are laid out like the paper's: one panel per case (2 columns), labelled axes with
+units, a legend in every panel.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from labrig.reproduce import Figure
+
+PANEL_PX = (620, 420)
+# Tableau's ten colours: distinct in print and for the common colour-vision deficiencies.
+PALETTE = (
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#bcbd22",
+    "#17becf",
+)
+
+
+def render_png(figure: Figure, path: Path) -> None:
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")  # files only: no screen needed
+    import pyqtgraph as pg
+    from pyqtgraph.exporters import ImageExporter
+
+    pg.setConfigOptions(background="w", foreground="k", antialias=True)
+    app = pg.mkQApp()
+    columns = 1 if len(figure.panels) == 1 else 2
+    rows = -(-len(figure.panels) // columns)
+    layout = pg.GraphicsLayoutWidget(size=(PANEL_PX[0] * columns, PANEL_PX[1] * rows + 40))
+    layout.addLabel(figure.title, row=0, col=0, colspan=columns, size="13pt")
+    for i, panel in enumerate(figure.panels):
+        plot = layout.addPlot(row=1 + i // columns, col=i % columns, title=panel.title)
+        plot.showGrid(x=True, y=True, alpha=0.25)
+        # Units go in the label text: pyqtgraph's own units would add SI prefixes to µrad.
+        plot.setLabel("bottom", _axis_text(figure.x_label, figure.x_units))
+        plot.setLabel("left", _axis_text(figure.y_label, figure.y_units))
+        legend = plot.addLegend(offset=(10, 10))
+        legend.setBrush(pg.mkBrush(255, 255, 255, 200))
+        for k, curve in enumerate(panel.curves):
+            pen = pg.mkPen(PALETTE[k % len(PALETTE)], width=2)
+            symbol = "o" if curve.x.size <= 40 else None
+            plot.plot(
+                curve.x,
+                curve.y,
+                pen=pen,
+                name=curve.label,
+                symbol=symbol,
+                symbolSize=5,
+                symbolBrush=pen.color(),
+            )
+    layout.show()  # lay out at the full size before exporting (offscreen, nothing appears)
+    app.processEvents()
+    exporter = ImageExporter(layout.scene())
+    exporter.parameters()["width"] = PANEL_PX[0] * columns
+    exporter.export(str(path))
+    layout.close()
+
+
+def _axis_text(label: str, units: str) -> str:
+    return f"{label} ({units})" if units else label  # a base number has no unit

@@ -1,0 +1,63 @@
+"""Step analysis on trajectories whose step, overshoot and loss are known by construction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from labrig.analysis import analyse_cycles
+
+RATE_HZ = 1000.0  # 1 ms samples keep the hand-made trajectories readable
+PERIOD, RISE = 10, 4
+
+
+def one_cycle(rise: list[float], after: list[float]) -> np.ndarray:
+    assert len(rise) == RISE and len(rise) + len(after) == PERIOD
+    return np.array(rise + after)
+
+
+def test_stick_shoot_cycle() -> None:
+    # rise to 100 urad at T1, coast 40 more, stay: step 140, overshoot 40, no loss
+    angle = one_cycle([25, 50, 75, 100], [120, 135, 140, 140, 140, 140]) * 1e-6
+    stuck = np.ones(PERIOD, dtype=bool)
+    stuck[RISE : RISE + 3] = False
+    (cycle,) = analyse_cycles(angle, RATE_HZ, PERIOD, RISE, stuck).cycles
+    assert cycle.step_rad == pytest.approx(140e-6)
+    assert cycle.overshoot_rad == pytest.approx(40e-6)
+    assert cycle.loss_rad == pytest.approx(0.0)
+    assert cycle.mode == "stick-shoot"
+
+
+def test_stick_slip_cycle_with_loss_over_two_cycles() -> None:
+    base = one_cycle([25, 50, 75, 100], [104, 95, 90, 90, 90, 90]) * 1e-6
+    angle = np.concatenate([base, base + 90e-6])
+    stuck = np.ones(2 * PERIOD, dtype=bool)
+    summary = analyse_cycles(angle, RATE_HZ, PERIOD, RISE, stuck)
+    assert [c.mode for c in summary.cycles] == ["stick-slip", "stick-slip"]
+    assert summary.cycles[1].step_rad == pytest.approx(90e-6)
+    assert summary.cycles[1].loss_rad == pytest.approx(14e-6)
+    assert summary.mean_velocity_rad_s == pytest.approx(90e-6 * 100.0)
+    assert summary.cycles[1].start_s == pytest.approx(0.010)
+
+
+def test_slip_at_end_of_rise_and_never_stuck() -> None:
+    angle = one_cycle([25, 50, 70, 85], [95, 99, 100, 100, 100, 100]) * 1e-6
+    stuck = np.ones(PERIOD, dtype=bool)
+    stuck[2:6] = False
+    assert analyse_cycles(angle, RATE_HZ, PERIOD, RISE, stuck).mode == "stick-slip-shoot"
+    never = np.zeros(PERIOD, dtype=bool)
+    assert analyse_cycles(angle, RATE_HZ, PERIOD, RISE, never).mode == "slip-slip"
+
+
+def test_backward_drive_is_measured_along_its_direction() -> None:
+    angle = -one_cycle([25, 50, 75, 100], [120, 135, 140, 140, 140, 140]) * 1e-6
+    stuck = np.ones(PERIOD, dtype=bool)
+    (cycle,) = analyse_cycles(angle, RATE_HZ, PERIOD, RISE, stuck, direction=-1).cycles
+    assert cycle.step_rad == pytest.approx(140e-6)
+    assert cycle.overshoot_rad == pytest.approx(40e-6)
+
+
+def test_partial_cycle_is_not_analysed() -> None:
+    angle = np.linspace(0, 1e-4, PERIOD + 3)
+    summary = analyse_cycles(angle, RATE_HZ, PERIOD, RISE, np.ones(PERIOD + 3, dtype=bool))
+    assert len(summary.cycles) == 1
