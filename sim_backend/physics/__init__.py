@@ -10,6 +10,7 @@ from sim_backend.physics.analytic import (
     predicted_mode,
     shoot_time_s,
     slip_onset_s,
+    step_without_loss_rad,
     stick_shoot_overshoot_rad,
     stick_shoot_step_rad,
 )
@@ -32,6 +33,7 @@ __all__ = [
     "predicted_mode",
     "shoot_time_s",
     "slip_onset_s",
+    "step_without_loss_rad",
     "stick_shoot_overshoot_rad",
     "stick_shoot_step_rad",
 ]

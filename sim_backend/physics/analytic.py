@@ -111,3 +111,37 @@ def stick_shoot_step_rad(params: FrictionParams, amplitude_v: float, rise_s: flo
     """Step φ = φ0 + ω1²/(2·ε_d) per period in stick-shoot mode (no step loss) [rad]."""
     return phi0_rad(params, amplitude_v) + stick_shoot_overshoot_rad(params, amplitude_v,
                                                                      rise_s, n)
+
+
+def step_without_loss_rad(params: FrictionParams, amplitude_v: float, rise_s: float, n: float,
+                          rate_hz: float | None = None) -> float:
+    """Step per period when the return causes no step loss, in either mode [rad].
+
+    The rotor follows the SPA until T4 (or the end of the rise), slips forward at
+    (M_k − M_L)/I_eff until the rise ends, then coasts to rest at ε_d: the paper's Eq. (16)
+    with the shooting section. Defined for n = 1 and n ≥ 2 (for other n < 2 a slipping rotor
+    can catch up with the SPA within the rise, which the formula ignores).
+
+    With `rate_hz`, the rise is taken to end half a sample early, at T1 − dt/2: that is where
+    the sampled drive, smoothed by the integrator's spline, leaves the ramp. This is the
+    first-order effect of the DAQ rate on the step (docs/physics.md).
+    """
+    _require_n(n)
+    if n < 2 and n != 1:
+        raise ConfigError(f"n={n} is not allowed for step_without_loss_rad: it needs n = 1 or "
+                          f"n >= 2")
+    phi0 = phi0_rad(params, amplitude_v)
+    end_s = rise_s if rate_hz is None else rise_s - 0.5 / rate_hz
+    onset_s = slip_onset_s(params, amplitude_v, rise_s, n)
+    if onset_s is None or onset_s >= end_s:
+        angle_rad = phi0 * (end_s / rise_s) ** n
+        velocity_rad_s = phi0 * n * end_s ** (n - 1) / rise_s**n
+    else:
+        slip_accel = ((params.kinetic_torque_n_m - params.load_torque_n_m)
+                      / params.inertia_eff_kg_m2)
+        slip_s = end_s - onset_s
+        onset_velocity = phi0 * n * onset_s ** (n - 1) / rise_s**n
+        angle_rad = (phi0 * (onset_s / rise_s) ** n + onset_velocity * slip_s
+                     + 0.5 * slip_accel * slip_s**2)
+        velocity_rad_s = onset_velocity + slip_accel * slip_s
+    return angle_rad + velocity_rad_s**2 / (2.0 * params.shoot_decel_rad_s2)

@@ -252,7 +252,8 @@ class Rotor:
             self._eps_static, self._eps_kinetic, state, angle, velocity, stuck, events,
             slip_t, stick_t)
         if bad >= 0:
-            raise ConfigError(f"spa_displacement_m[{bad}]={x[bad]!r} is not a finite number")
+            raise ConfigError(f"spa_displacement_m[{bad}]={float(x[bad])!r} is not a finite "
+                              f"number")
         self._state = RotorState(angle_rad=float(state[0]), velocity_rad_s=float(state[1]),
                                  slip_direction=int(state[2]), drive_prev_m=float(state[3]),
                                  drive_prev2_m=float(state[4]))
