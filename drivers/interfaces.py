@@ -57,7 +57,8 @@ class AnalogOutput(Device):
 
     Life cycle: ``configure`` → ``write`` → ``start`` → (``write`` more, if continuous and not
     regenerating) → ``wait_until_done`` or ``stop`` → ``drive_idle``. ``configure`` may be
-    called again after ``stop``.
+    called again after ``stop``. A continuous task without regeneration must be fed: when its
+    queue runs dry the device faults (underflow, `DeviceFault`) and holds its last value.
     """
 
     @property
@@ -82,6 +83,12 @@ class AnalogOutput(Device):
     @abc.abstractmethod
     def start(self) -> None:
         """Start output now, or arm it for the configured start trigger."""
+
+    @property
+    @abc.abstractmethod
+    def samples_generated(self) -> int:
+        """Samples per channel output since ``start``: with the count written, it tells how
+        much of a continuous stream is still queued (NI: total_samp_per_chan_generated)."""
 
     @abc.abstractmethod
     def wait_until_done(self, timeout_s: float) -> None:

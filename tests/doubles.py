@@ -59,6 +59,10 @@ class MemoryOutput(AnalogOutput):
     def start(self) -> None:
         self.running = True
 
+    @property
+    def samples_generated(self) -> int:
+        return sum(block.shape[1] for block in self.emitted)
+
     def wait_until_done(self, timeout_s: float) -> None:
         if self._setup is None or self._setup.mode is not OutputMode.FINITE:
             raise DriverError("memory AO: only finite tasks finish")
