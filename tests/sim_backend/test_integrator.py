@@ -239,14 +239,14 @@ def test_the_stick_shoot_grid_covers_the_paper_range() -> None:
 def test_stick_shoot_step_is_phi0_plus_the_overshoot(load_g: float, preload_n: float,
                                                      n: float) -> None:
     """φ = φ0 + ω1²/(2ε_d) within 1 %, at 4 MS/s where the sampling correction is < 0.3 %;
-    and at the bench's 1 MS/s within 0.05 % once the rise is taken to end half a sample early
+    and at the bench's 1 MS/s within 0.01 % once the rise is taken to end half a sample early
     (the first-order effect of the sampled drive, docs/physics.md)."""
     p = loaded(load_g, preload_n)
     drive = power(n)
     assert steady_step(p, drive, 4e6) == pytest.approx(stick_shoot_step_rad(p, V0, T1, n),
                                                        rel=0.01)
     assert steady_step(p, drive, RATE) == pytest.approx(
-        step_without_loss_rad(p, V0, T1, n, RATE), rel=5e-4)
+        step_without_loss_rad(p, V0, T1, n, RATE), rel=1e-4)
 
 
 @pytest.mark.parametrize(("load_g", "n"), [(0.0, 18), (0.0, 20), (0.0, 24), (1.0, 8),
