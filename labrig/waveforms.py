@@ -6,7 +6,8 @@ sample k·N with N = `period_samples(rate_hz)`, which must be an integer (the pe
 rounded: a rate that does not divide into whole periods is refused).
 
 The MX200 amplifier is unipolar (0…200 V), so no waveform goes negative: the "backward"
-drive is the mirror V0 − v(t) of the forward one (a slow fall, then a fast rise).
+drive is the mirror V0 − v(t) of the forward one (a slow fall, then a fast rise). It starts
+at V0, so whoever outputs it ramps the SPA up to V0 first.
 
 * `SawtoothDrive`: linear rise over `rise_fraction` of the period, linear return over the rest.
 * `PowerDrive`: V0·(t/T1)^n on 0 ≤ t ≤ T1, a linear return to 0 within Δt1 (the SPA's real
