@@ -1,0 +1,109 @@
+"""Opening recording files: never a traceback, never blocked by (or blocking) another program.
+
+labrig opens every file with HDF5 file locking off. A SWMR reader holds a lock that would stop
+the writer from reopening the file between runs, and a reader must never stop a recording;
+instead the superblock's "open for writing" flags keep a second writer out (see superblock.py).
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from pathlib import Path
+
+import h5py
+
+from drivers.errors import ConfigError, LabrigError
+from labrig.recording.layout import LIBVER
+from labrig.recording.superblock import ClearedView, Superblock, read_superblock
+
+# How long a reader waits for a writer to finish laying out a new run (its only moments
+# without SWMR) before it takes the file for one whose writer died in them.
+LAYOUT_WAIT_S = 1.0
+
+
+class FileState(enum.Enum):
+    CLOSED = "closed"  # closed by its writer
+    WRITING = "writing"  # open in SWMR mode: being recorded, or its writer was killed
+    RECOVERED = "recovered"  # its writer was killed while laying out a run; read via a view
+
+
+def one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def open_for_reading(path: Path) -> tuple[h5py.File, FileState]:
+    """Open a recording read-only, whatever state its writer left it in."""
+    deadline = time.monotonic() + LAYOUT_WAIT_S
+    while True:
+        block = _superblock(path)
+        if block.open_for_writing and not block.swmr_writing:
+            if time.monotonic() < deadline:
+                time.sleep(0.02)
+                continue
+            return _open_cleared(path, block), FileState.RECOVERED
+        state = FileState.WRITING if block.swmr_writing else FileState.CLOSED
+        try:
+            return h5py.File(path, "r", swmr=block.swmr_writing, locking=False), state
+        except OSError as exc:
+            # A writer may have closed or reopened the file between our two looks at it.
+            if _superblock(path).flags != block.flags and time.monotonic() < deadline:
+                continue
+            raise ConfigError(f"{path}: damaged or truncated HDF5 file ({one_line(exc)})") from None
+
+
+def create_for_writing(path: Path) -> h5py.File:
+    """A new file; refuses, without touching it, a file that exists."""
+    try:
+        return h5py.File(path, "x", libver=LIBVER, locking=False)
+    except FileExistsError:
+        raise ConfigError(
+            f"{path}: file exists; choose a new file name, or append a session to it"
+        ) from None
+    except OSError as exc:
+        if path.exists():
+            raise ConfigError(
+                f"{path}: file exists; choose a new file name, or append a session to it"
+            ) from None
+        raise ConfigError(f"{path}: cannot create the file ({one_line(exc)})") from None
+
+
+def open_for_appending(path: Path) -> h5py.File:
+    """An existing file, for a new session; refuses a file another writer has open."""
+    if not path.exists():
+        raise ConfigError(f"{path}: no such file to append a session to")
+    block = _superblock(path)
+    if block.open_for_writing:
+        raise ConfigError(
+            f"{path}: the file is open for writing by another program, or its writer stopped "
+            "without closing it; record to a new file (this one can still be read)"
+        )
+    return reopen_for_writing(path, ConfigError)
+
+
+def reopen_for_writing(path: Path, error: type[LabrigError] = LabrigError) -> h5py.File:
+    try:
+        return h5py.File(path, "r+", libver=LIBVER, locking=False)
+    except OSError as exc:
+        raise error(f"{path}: cannot open the file for writing ({one_line(exc)})") from None
+
+
+def _superblock(path: Path) -> Superblock:
+    try:
+        block = read_superblock(path)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({one_line(exc)})") from None
+    if block is None:
+        raise ConfigError(f"{path}: not an HDF5 file")
+    return block
+
+
+def _open_cleared(path: Path, block: Superblock) -> h5py.File:
+    view = ClearedView(path, block)
+    try:
+        return h5py.File(view, "r")
+    except OSError as exc:
+        view.close()
+        raise ConfigError(f"{path}: damaged or truncated HDF5 file ({one_line(exc)})") from None

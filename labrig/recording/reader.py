@@ -1,0 +1,422 @@
+"""Reading recordings: sessions, runs, their metadata and their arrays, loaded on access.
+
+Works on files being recorded (SWMR: every array read sees the latest flush), on files whose
+writer was killed, and on every format version with major version `layout.FORMAT_MAJOR`.
+Any file it cannot read gives a one-line `ConfigError`, never a traceback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Self
+
+import h5py
+import numpy as np
+
+from drivers.errors import ConfigError
+from drivers.types import DeviceInfo, SampleBlock
+from labrig.analysis.steps import CycleResult, StepSummary
+from labrig.recording import layout
+from labrig.recording.opening import FileState, one_line, open_for_reading
+from labrig.recording.spec import Simulation
+from labrig.recording.tree import python_value, read_tree
+
+
+def open(path: Path | str) -> Recording:
+    """Open a labrig recording read-only. Close it, or use it as a context manager.
+
+    Named like the builtin on purpose: callers write ``labrig.recording.open(path)``.
+    """
+    path = Path(path)
+    file, state = open_for_reading(path)
+    try:
+        return Recording(path, file, state)
+    except BaseException:
+        file.close()
+        raise
+
+
+class Recording:
+    """A labrig HDF5 file: its sessions, and all their runs numbered 1, 2, ... in file order.
+
+    Runs started after the file was opened appear only when it is opened again (they were
+    laid out outside SWMR); runs already there grow with every read while being recorded.
+    """
+
+    def __init__(self, path: Path, file: h5py.File, state: FileState) -> None:
+        self.path, self.state, self._file = path, state, file
+        with _reading(path, "/"):
+            kind = _text(file.attrs.get("labrig_format", ""))
+            version = _text(file.attrs.get("labrig_format_version", ""))
+        if kind != layout.FORMAT_NAME:
+            raise ConfigError(f"{path}: not a labrig recording (no labrig_format attribute at /)")
+        major = version.split(".")[0]
+        if not major.isdigit() or int(major) < 1:
+            raise ConfigError(f"{path}: unknown labrig format version {version!r}")
+        if int(major) > layout.FORMAT_MAJOR:
+            raise ConfigError(
+                f"{path}: labrig format {version} is newer than this labrig reads "
+                f"({layout.FORMAT_MAJOR}.x); open it with a newer labrig"
+            )
+        self.format_version = version
+        sessions: list[Session] = []
+        runs: list[Run] = []
+        with _reading(path, "/"):
+            for name in _numbered(file, layout.SESSION_PREFIX):
+                session = Session(self, file[name], len(runs))
+                sessions.append(session)
+                runs.extend(session.runs)
+        self.sessions: tuple[Session, ...] = tuple(sessions)
+        self.runs: tuple[Run, ...] = tuple(runs)
+
+    def run(self, number: int) -> Run:
+        """Run ``number`` (1-based, counted over all sessions in file order)."""
+        if not 1 <= number <= len(self.runs):
+            have = f"1 to {len(self.runs)}" if self.runs else "none"
+            raise ConfigError(f"{self.path}: no run {number}; runs in the file: {have}")
+        return self.runs[number - 1]
+
+    @property
+    def default_run(self) -> Run | None:
+        """The run the file's NeXus `default` chain points at (the latest one written)."""
+        return self.runs[-1] if self.runs else None
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class Session:
+    def __init__(self, recording: Recording, group: h5py.Group, runs_before: int) -> None:
+        self.name: str = group.name.strip("/")
+        self.start_time = _text(group.attrs.get("start_time", ""))
+        names = _numbered(group, layout.RUN_PREFIX)
+        self.runs = tuple(
+            Run(recording, group[n], runs_before + i + 1) for i, n in enumerate(names)
+        )
+
+
+class Run:
+    """One run. Metadata are read from attributes; arrays from datasets, on each access."""
+
+    def __init__(self, recording: Recording, group: h5py.Group, number: int) -> None:
+        self.number = number
+        self.path: str = group.name  # "/session_0001/run_0001"
+        self.name = self.path.strip("/")
+        self._recording, self._group = recording, group
+
+    # --- metadata ---------------------------------------------------------------------
+
+    def _attr(self, key: str) -> str:
+        return _text(self._group.attrs.get(key, ""))
+
+    @property
+    def start_time(self) -> str:
+        return self._attr("start_time")
+
+    @property
+    def end_time(self) -> str | None:
+        """ISO 8601 UTC; None until the run is finished."""
+        return self._scalar_text(layout.END_TIME) or None
+
+    @property
+    def end_state(self) -> str:
+        """One of complete, aborted, "failed: <why>", or incomplete (running, or crashed)."""
+        return self._scalar_text(layout.END_STATE) or layout.INCOMPLETE
+
+    @property
+    def labrig_version(self) -> str:
+        return self._attr("labrig_version")
+
+    @property
+    def git_commit(self) -> str:
+        return self._attr("git_commit")
+
+    @property
+    def host(self) -> str:
+        return self._attr("host")
+
+    @property
+    def operator(self) -> str:
+        return self._attr("operator")
+
+    @property
+    def parameters(self) -> dict[str, Any]:
+        return self._tree(layout.PARAMETERS)
+
+    @property
+    def rig_config_toml(self) -> str:
+        """The resolved rig config as TOML text, as `labrig.config.to_toml` wrote it."""
+        return _text(self._group[layout.RIG_CONFIG].attrs.get("source_text", ""))
+
+    @property
+    def rig_config(self) -> dict[str, Any]:
+        tree = self._tree(layout.RIG_CONFIG)
+        tree.pop("source_text", None)
+        return tree
+
+    @property
+    def sequence_text(self) -> str:
+        return _text(self._group[layout.SEQUENCE].attrs.get("source_text", ""))
+
+    @property
+    def sequence(self) -> dict[str, Any]:
+        tree = self._tree(layout.SEQUENCE)
+        tree.pop("source_text", None)
+        return tree
+
+    @property
+    def simulation(self) -> Simulation | None:
+        """Seed and physics parameters of a simulated run; None for a real one."""
+        if layout.SIMULATION not in self._group:
+            return None
+        with self._reading(layout.SIMULATION):
+            group = self._group[layout.SIMULATION]
+            physics = read_tree(group[layout.PHYSICS])
+            return Simulation(seed=int(group.attrs["seed"]), physics=physics)
+
+    @property
+    def devices(self) -> tuple[DeviceInfo, ...]:
+        known = {f.name for f in dataclasses.fields(DeviceInfo)}
+        with self._reading(layout.DEVICES):
+            group = self._group[layout.DEVICES]
+            names = sorted(group, key=lambda n: layout.number_of(n, "device_") or 0)
+            trees = [read_tree(group[n]) for n in names]
+        return tuple(DeviceInfo(**{k: v for k, v in t.items() if k in known}) for t in trees)
+
+    # --- data -------------------------------------------------------------------------
+
+    @property
+    def drive(self) -> Drive | None:
+        with self._reading("drive"):
+            groups = [self._group[n] for n in self._group if n.startswith(layout.DRIVE_PREFIX)]
+            return Drive(self, groups) if groups else None
+
+    @property
+    def streams(self) -> dict[str, Stream]:
+        """Sensor streams by name, the one the default plot shows first."""
+        with self._reading("sensor streams"):
+            names = [n for n in self._group if n.startswith(layout.SENSOR_PREFIX)]
+            default = self._attr("default")
+            names.sort(key=lambda n: n != default)
+            return {
+                n.removeprefix(layout.SENSOR_PREFIX): Stream(self, self._group[n]) for n in names
+            }
+
+    @property
+    def steps(self) -> StepSummary | None:
+        """The step analysis table; None if the run recorded none (yet)."""
+        with self._reading(layout.STEPS):
+            group = self._group[layout.STEPS]
+        frequency_hz = float(self.read(group["frequency_hz"]))
+        if math.isnan(frequency_hz):
+            return None
+        cols = {k: self.read(group[k]) for k in ("index", "start_s", "step_rad", "overshoot_rad")}
+        cols["loss_rad"] = self.read(group["loss_rad"])
+        modes = self.read(group["mode"])
+        n = min(len(v) for v in [*cols.values(), modes])
+        cycles = tuple(
+            CycleResult(
+                index=int(cols["index"][i]),
+                start_s=float(cols["start_s"][i]),
+                step_rad=float(cols["step_rad"][i]),
+                overshoot_rad=float(cols["overshoot_rad"][i]),
+                loss_rad=float(cols["loss_rad"][i]),
+                mode=_text(modes[i]),
+            )
+            for i in range(n)
+        )
+        return StepSummary(cycles, frequency_hz=frequency_hz)
+
+    def read(self, dataset: h5py.Dataset, stop: int | None = None) -> np.ndarray:
+        """A dataset's values (the first ``stop``), fresh if the file is being recorded."""
+        with self._reading(dataset.name):
+            if self._recording.state is FileState.WRITING:
+                dataset.refresh()
+            return np.asarray(dataset[()] if dataset.ndim == 0 else dataset[:stop])
+
+    def length(self, dataset: h5py.Dataset) -> int:
+        with self._reading(dataset.name):
+            if self._recording.state is FileState.WRITING:
+                dataset.refresh()
+            return int(dataset.shape[0])
+
+    def _scalar_text(self, name: str) -> str:
+        if name not in self._group:
+            return ""
+        return _text(self.read(self._group[name])[()]).rstrip("\x00")
+
+    def _tree(self, name: str) -> dict[str, Any]:
+        with self._reading(name):
+            return read_tree(self._group[name])
+
+    @contextmanager
+    def _reading(self, what: str) -> Iterator[None]:
+        with _reading(self._recording.path, what):
+            yield
+
+
+class Drive:
+    """The drive as written to the DAQ, per channel; sample i at t0_s + i / rate_hz."""
+
+    def __init__(self, run: Run, groups: list[h5py.Group]) -> None:
+        self._run = run
+        self._groups = {_text(g.attrs["channel"]): g for g in groups}
+        first = groups[0].attrs
+        self.channels = tuple(self._groups)
+        self.rate_hz = float(first["rate_hz"])
+        self.t0_s = float(first["t0_s"])
+        self.gain_v_per_v = float(first["gain_v_per_v"])
+        self.regeneration = bool(first["regeneration"])
+
+    @property
+    def samples(self) -> int:
+        """Samples per channel present in every drive dataset."""
+        return min(
+            self._run.length(g[k]) for g in self._groups.values() for k in ("daq_v", "spa_v")
+        )
+
+    def daq_v(self, channel: str) -> np.ndarray:
+        return self._run.read(self._channel(channel)["daq_v"], self.samples)
+
+    def spa_v(self, channel: str) -> np.ndarray:
+        return self._run.read(self._channel(channel)["spa_v"], self.samples)
+
+    def time_s(self) -> np.ndarray:
+        return self.t0_s + np.arange(self.samples, dtype=np.float64) / self.rate_hz
+
+    def _channel(self, channel: str) -> h5py.Group:
+        try:
+            return self._groups[channel]
+        except KeyError:
+            raise ConfigError(
+                f"{self._run.name}: no drive channel {channel!r}; channels: {self.channels}"
+            ) from None
+
+
+@dataclass(frozen=True, eq=False)
+class BlockTable:
+    """One row per received `SampleBlock`; its samples start at ``row`` of the stream."""
+
+    first_index: np.ndarray  # int64, samples since the stream started
+    t0_s: np.ndarray
+    dt_s: np.ndarray
+    row: np.ndarray  # int64
+
+    def counts(self, samples: int) -> np.ndarray:
+        """Samples in each block, the last one ending at ``samples``."""
+        return np.diff(np.append(self.row, samples))
+
+
+class Stream:
+    """A sensor stream as received: arrays clipped to the samples present in all of them."""
+
+    def __init__(self, run: Run, group: h5py.Group) -> None:
+        self._run, self._group = run, group
+        self.name = _text(group.attrs["name"])
+        self.rate_hz = float(group.attrs["rate_hz"])
+        self.has_raw = "raw" in group
+
+    @property
+    def samples(self) -> int:
+        names = ["displacement_m", "time_s", "status"] + (["raw"] if self.has_raw else [])
+        return min(self._run.length(self._group[n]) for n in names)
+
+    @property
+    def displacement_m(self) -> np.ndarray:
+        return self._read("displacement_m")
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self._read("time_s")
+
+    @property
+    def status(self) -> np.ndarray:
+        """uint8 `drivers.types.SampleStatus` flags."""
+        return self._read("status")
+
+    @property
+    def raw(self) -> np.ndarray | None:
+        return self._read("raw") if self.has_raw else None
+
+    @property
+    def blocks(self) -> BlockTable:
+        group = self._group[layout.BLOCKS]
+        cols = {k: self._run.read(group[k]) for k in ("first_index", "t0_s", "dt_s", "row")}
+        n = min(len(v) for v in cols.values())
+        table = BlockTable(**{k: v[:n] for k, v in cols.items()})
+        keep = table.row < self.samples  # rows whose samples all made it to the file
+        return BlockTable(*(c[keep] for c in dataclasses.astuple(table)))
+
+    @property
+    def index(self) -> np.ndarray:
+        """Each sample's index since the stream started (jumps where there are gaps)."""
+        samples, table = self.samples, self.blocks
+        counts = table.counts(samples)
+        return np.repeat(table.first_index - table.row, counts) + np.arange(samples)
+
+    @property
+    def gaps(self) -> tuple[tuple[int, int], ...]:
+        """(first missing index, number of samples missing) for each jump in first_index."""
+        table = self.blocks
+        expected = table.first_index[:-1] + np.diff(table.row)
+        jumps = np.nonzero(table.first_index[1:] != expected)[0]
+        return tuple((int(expected[i]), int(table.first_index[i + 1] - expected[i])) for i in jumps)
+
+    def sample_blocks(self) -> list[SampleBlock]:
+        """The blocks as the sensor delivered them (for replay and re-analysis)."""
+        samples, table = self.samples, self.blocks
+        displacement, status, raw = self.displacement_m, self.status, self.raw
+        blocks = []
+        for i, count in enumerate(table.counts(samples)):
+            start = int(table.row[i])
+            stop = start + int(count)
+            blocks.append(
+                SampleBlock(
+                    t0_s=float(table.t0_s[i]),
+                    dt_s=float(table.dt_s[i]),
+                    first_index=int(table.first_index[i]),
+                    displacement_m=displacement[start:stop],
+                    status=status[start:stop],
+                    **({"raw": raw[start:stop]} if raw is not None else {}),
+                )
+            )
+        return blocks
+
+    def _read(self, name: str) -> np.ndarray:
+        return self._run.read(self._group[name], self.samples)
+
+
+def _numbered(group: h5py.Group, prefix: str) -> list[str]:
+    numbered = sorted((k, n) for n in group if (k := layout.number_of(n, prefix)) is not None)
+    return [n for _, n in numbered]
+
+
+def _text(value: Any) -> str:
+    value = python_value(value)
+    return value if isinstance(value, str) else str(value)
+
+
+@contextmanager
+def _reading(path: Path, what: str) -> Iterator[None]:
+    """HDF5 read failures (a damaged or truncated file) as one-line `ConfigError`s."""
+    try:
+        yield
+    except (OSError, KeyError, RuntimeError) as exc:
+        raise ConfigError(f"{path}: cannot read {what} ({one_line(exc)})") from None

@@ -1,0 +1,81 @@
+"""What the run engine tells the recorder about a run before its first sample arrives.
+
+HDF5's SWMR mode allows no new groups, datasets or attributes once streaming has begun, so
+everything a run's layout depends on is declared up front in a `RunSetup`.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from drivers.types import DeviceInfo
+from labrig.config import RigConfig
+
+_NAME = re.compile(r"[A-Za-z0-9_.-]+")
+
+
+@dataclass(frozen=True)
+class DriveSetup:
+    """The drive of a run: the AO channels, their sample clock and the amplifier gain."""
+
+    channels: tuple[str, ...]  # physical AO channels, in the row order of the written samples
+    rate_hz: float  # AO sample clock
+    gain_v_per_v: float  # volts at the SPA per volt at the DAQ
+    t0_s: float = 0.0  # time of the first sample on the run timebase (0 = the start trigger)
+    regeneration: bool = False  # True: the device repeats the written buffer on its own
+
+    def __post_init__(self) -> None:
+        if not self.channels or not all(_NAME.fullmatch(c) for c in self.channels):
+            raise ValueError(f"DriveSetup: channel names must be [A-Za-z0-9_.-]+: {self.channels}")
+        if not self.rate_hz > 0:
+            raise ValueError(f"DriveSetup: rate_hz = {self.rate_hz} must be > 0")
+
+
+@dataclass(frozen=True)
+class StreamSetup:
+    """One sensor stream of `SampleBlock`s, e.g. the rotor displacement."""
+
+    name: str  # [A-Za-z0-9_.-]+; the group in the file is "sensor_<name>"
+    rate_hz: float  # nominal sample rate (each block also carries its own dt_s)
+    raw_dtype: str | None = "int32"  # dtype of SampleBlock.raw; None: no raw values
+    raw_units: str = "counts"
+
+    def __post_init__(self) -> None:
+        if not _NAME.fullmatch(self.name):
+            raise ValueError(f"StreamSetup: name {self.name!r} must be [A-Za-z0-9_.-]+")
+        if not self.rate_hz > 0:
+            raise ValueError(f"StreamSetup: rate_hz = {self.rate_hz} must be > 0")
+        if self.raw_dtype is not None:
+            np.dtype(self.raw_dtype)  # fails early on a dtype numpy does not know
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """How a simulated run was simulated: enough to repeat it."""
+
+    seed: int
+    physics: Mapping[str, float]  # every physics parameter by name, SI units
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """Everything about a run that is known before it starts (one sequence point)."""
+
+    rig: RigConfig  # the full resolved rig config
+    parameters: Mapping[str, Any]  # the sequence point's parameters (numbers, text, booleans)
+    drive: DriveSetup | None
+    streams: tuple[StreamSetup, ...]
+    sequence_text: str = ""  # the sequence file as written by the user
+    sequence: Mapping[str, Any] = field(default_factory=dict)  # the same file, parsed
+    simulation: Simulation | None = None  # simulated runs only
+    devices: tuple[DeviceInfo, ...] = ()  # identities of the devices used
+
+    def __post_init__(self) -> None:
+        names = [s.name for s in self.streams]
+        if len(set(names)) != len(names):
+            raise ValueError(f"RunSetup: stream names repeat: {names}")
