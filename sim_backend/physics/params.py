@@ -34,8 +34,9 @@ class FrictionParams:
 
     radius_m: float = 2e-3
     """Contact radius R of the rotor [m]."""
-    inertia_kg_m2: float = 1.7e-9
-    """Rotor moment of inertia I, without the load [kg·m²]."""
+    inertia_kg_m2: float = 1.9e-9
+    """Rotor moment of inertia I, without the load [kg·m²]: the bare steel cylinder's 1.7e-9
+    plus the sensing sheet and weight holder it carries; calibrated, see docs/physics.md."""
     contacts: int = 2
     """Number of SPA contact faces N_c clamping the rotor."""
     preload_n: float = 0.06

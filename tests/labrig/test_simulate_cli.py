@@ -83,7 +83,7 @@ def test_bad_values_exit_2_with_one_line(
 def test_table_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "--cycles", "2"]) == 0
     out = capsys.readouterr().out
-    assert "mean step" in out and "µrad" in out and "stick-shoot" in out
+    assert "mean step" in out and "µrad" in out and "mode stick-slip-shoot" in out
 
 
 def test_reproduce_writes_figures_data_and_passes_all_findings(

@@ -23,7 +23,9 @@ from sim_backend.physics import (
 )
 
 V0, T1, DT1 = 100.0, 1e-3, 20e-6
-PAPER = PRESETS["paper"]
+# PHYSICS.md's table (I = 1.7e-9, before calibration), so every number here can be checked
+# by hand against it; the calibrated preset is tested in test_integrator.py.
+PAPER = PRESETS["paper"].with_values(inertia_kg_m2=1.7e-9)
 ONE_G = PAPER.with_values(load_kg=1e-3)
 
 

@@ -227,12 +227,12 @@ def _grid(mode: Mode, ns: list[float]) -> list[tuple[float, float, float]]:
     return points
 
 
-STICK_SHOOT_GRID = _grid(Mode.STICK_SHOOT, [2, 3, 4, 6, 8, 10, 12, 14, 16])
+STICK_SHOOT_GRID = _grid(Mode.STICK_SHOOT, [2, 3, 4, 6, 8, 10, 12, 14, 15, 16])
 
 
 def test_the_stick_shoot_grid_covers_the_paper_range() -> None:
     assert len(STICK_SHOOT_GRID) > 40
-    assert (0.0, 0.06, 16) in STICK_SHOOT_GRID and (1.5, 0.06, 4) in STICK_SHOOT_GRID
+    assert (0.0, 0.06, 15) in STICK_SHOOT_GRID and (1.5, 0.06, 4) in STICK_SHOOT_GRID
 
 
 @pytest.mark.parametrize(("load_g", "preload_n", "n"), STICK_SHOOT_GRID)
@@ -320,11 +320,11 @@ def test_finding_1_optimal_n_falls_with_load() -> None:
     best = {g: _best_n(loaded(g)) for g in (0.0, 1.0, 1.5)}
     # rises, peaks, falls
     assert steps_0g[0] < steps_0g.max() and steps_0g[-1] < 0.9 * steps_0g.max()
-    # 0 g: the knee (mode change) is at n* = 16.0; the maximum is a plateau just past it,
-    # at 19 (n = 18…20 within 0.2 %), one above the paper's "about 16–18"
-    assert critical_n(loaded(0.0), V0, T1) == pytest.approx(16.0, abs=0.1)
-    assert best[0.0] == 19
-    assert np.all(steps_0g[17:20] > 0.998 * steps_0g.max())
+    # 0 g: the knee (mode change) is at n* = 15.2; the maximum is a plateau just past it,
+    # at 18 (n = 17…19 within 0.5 %), inside the paper's "about 16–18"
+    assert critical_n(loaded(0.0), V0, T1) == pytest.approx(15.2, abs=0.1)
+    assert best[0.0] == 18
+    assert np.all(steps_0g[16:19] > 0.995 * steps_0g.max())
     assert 4 <= best[1.0] <= 10
     assert best[1.5] < best[1.0] < best[0.0]
 
