@@ -1,0 +1,461 @@
+# ruff: noqa: N802 -- the handlers carry the RPC names of the NiDAQmx service
+"""An NI gRPC Device Server subset on loopback: the unmodified nidaqmx client drives it.
+
+Service ``nidaqmx_grpc.NiDAQmx`` (the protobuf that ships inside nidaqmx as ``_stubs``),
+implemented for the calls the labrig drivers make and the attribute getters nidaqmx makes on
+the way; every other RPC answers UNIMPLEMENTED and is noted in `RunningServer.unimplemented`.
+A DAQmx error goes out the way NI's server sends it: status UNKNOWN, the extended error info
+as details, the code in trailing metadata ``ni-error``; nidaqmx raises ``DaqError`` from it.
+
+Usage (tests, SimBench)::
+
+    server = serve(port=0, sink=my_sink)
+    channel = grpc.insecure_channel(f"127.0.0.1:{server.port}")
+    ...
+    server.stop()
+
+Everything the server did is in ``server.log``: one `Call` per RPC, failed ones included.
+See docs/ni-grpc-emulator.md.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from concurrent import futures
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any, Self
+
+import grpc
+import numpy as np
+
+from sim_backend.emulators import ni_status as st
+from sim_backend.emulators.ni_model import (
+    CONTINUOUS,
+    FINITE,
+    PCI_6251,
+    PCI_6733,
+    CardSpec,
+    NiSystem,
+)
+from sim_backend.emulators.ni_sink import AiSource, AoSink, RecordingSink, SilentSource
+from sim_backend.emulators.ni_status import DaqmxStatus
+
+SERVICE = "nidaqmx_grpc.NiDAQmx"
+DRIVER_VERSION = (24, 5, 0)  # what GetSystemInfoAttributeUInt32 reports as NI-DAQmx version
+
+# DAQmx values on the wire (nidaqmx.constants).
+_SAMPLE_MODES = {10178: FINITE, 10123: CONTINUOUS}
+_ALLOW_REGENERATION, _DONT_ALLOW_REGENERATION = 10097, 10158
+_CHAN_TYPE = {"ao": 10102, "ai": 10100}
+_VOLTS = 10348
+_GROUP_BY_CHANNEL = 0
+_EXPORTED = {0x0584: "start_trigger", 0x1663: "sample_clock"}  # *_OutputTerm attributes
+
+
+@dataclass(frozen=True, eq=False)
+class Call:
+    """One RPC as the server saw it; fields that do not apply to the RPC stay at their default.
+
+    ``error_code`` is 0 for success, else the DAQmx code returned. ``data_v`` is what a write
+    carried, (channels, n) volts. ``terminal`` is a trigger source or an export destination.
+    """
+
+    rpc: str
+    task: str = ""
+    channel: str = ""
+    min_v: float | None = None
+    max_v: float | None = None
+    rate_hz: float | None = None
+    samples_per_channel: int | None = None
+    sample_mode: str = ""
+    regeneration: bool | None = None
+    terminal: str = ""
+    attribute: int | None = None
+    value: Any = None
+    data_v: np.ndarray | None = None
+    error_code: int = 0
+
+
+@dataclass
+class RunningServer:
+    """A started emulator: ``port`` on 127.0.0.1, its ``log``, and the emulated cards."""
+
+    port: int
+    system: NiSystem
+    log: list[Call] = field(default_factory=list)
+    unimplemented: list[str] = field(default_factory=list)  # RPCs/attributes asked for, absent
+    _server: Any = None
+
+    @property
+    def target(self) -> str:
+        """``host:port`` for `grpc.insecure_channel` or the driver's ``grpc_target``."""
+        return f"127.0.0.1:{self.port}"
+
+    @property
+    def sink(self) -> AoSink:
+        return self.system.sink
+
+    def calls(self, rpc: str) -> list[Call]:
+        return [c for c in self.log if c.rpc == rpc]
+
+    def fire_trigger(self, terminal: str) -> int:
+        """An external digital edge on ``terminal`` (e.g. "/Dev1/PFI0"); tasks fired."""
+        return self.system.fire_trigger(terminal)
+
+    def underflow(self, task: str) -> None:
+        """Make a running non-regenerating AO task underflow (error -200290 on its next call)."""
+        self.system.underflow(task)
+
+    def stop(self) -> None:
+        """Stop serving at once; clients get UNAVAILABLE from then on. Safe to call twice."""
+        if self._server is not None:
+            self._server.stop(grace=None).wait()
+            self._server = None
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()
+
+
+def serve(
+    port: int = 0,
+    sink: AoSink | None = None,
+    source: AiSource | None = None,
+    cards: dict[str, CardSpec] | None = None,
+) -> RunningServer:
+    """Start the emulator on 127.0.0.1:``port`` (0: a free port) and return at once.
+
+    ``cards`` default: Dev1 = PCI-6733 (the AO card), Dev2 = PCI-6251 (an AI card). ``sink``
+    default: a `RecordingSink`; ``source`` default: 0 V on every AI channel.
+    """
+    from nidaqmx._stubs import nidaqmx_pb2
+
+    system = NiSystem(
+        cards or {"Dev1": PCI_6733, "Dev2": PCI_6251},
+        sink if sink is not None else RecordingSink(),
+        source if source is not None else SilentSource(),
+    )
+    running = RunningServer(port=0, system=system)
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=8))
+    service = _Service(system, running, nidaqmx_pb2)
+    server.add_generic_rpc_handlers([service.handlers()])
+    running.port = server.add_insecure_port(f"127.0.0.1:{port}")
+    server.start()
+    running._server = server
+    return running
+
+
+class _Service:
+    """The RPC handlers: protobuf in, `NiSystem` call, protobuf out."""
+
+    def __init__(self, system: NiSystem, running: RunningServer, pb: Any) -> None:
+        self.system, self.running, self.pb = system, running, pb
+        self._log_lock = threading.Lock()
+
+    def handlers(self) -> grpc.GenericRpcHandler:
+        methods: dict[str, grpc.RpcMethodHandler] = {}
+        for method in self.pb.DESCRIPTOR.services_by_name["NiDAQmx"].methods:
+            request_cls = getattr(self.pb, method.input_type.name)
+            response_cls = getattr(self.pb, method.output_type.name)
+            impl = getattr(self, method.name, None)
+            behaviour = self._wrap(method.name, impl, response_cls) if impl else None
+            if behaviour is None:
+                behaviour = self._unimplemented(method.name)
+            factory = (
+                grpc.unary_stream_rpc_method_handler
+                if method.server_streaming
+                else grpc.unary_unary_rpc_method_handler
+            )
+            methods[method.name] = factory(
+                behaviour,
+                request_deserializer=request_cls.FromString,
+                response_serializer=response_cls.SerializeToString,
+            )
+        return grpc.method_handlers_generic_handler(SERVICE, methods)
+
+    def _wrap(
+        self, rpc: str, impl: Callable[[Any, dict[str, Any]], Any], response_cls: Any
+    ) -> Callable[[Any, grpc.ServicerContext], Any]:
+        def handle(request: Any, context: grpc.ServicerContext) -> Any:
+            note: dict[str, Any] = {}
+            if "task" in request.DESCRIPTOR.fields_by_name:
+                note["task"] = request.task.name
+            if "attribute_raw" in request.DESCRIPTOR.fields_by_name:
+                note["attribute"] = _enum(request, "attribute")
+            try:
+                response = impl(request, note)
+            except DaqmxStatus as status:
+                self._record(Call(rpc, **note, error_code=status.code))
+                context.set_trailing_metadata((("ni-error", str(status.code)),))
+                context.abort(grpc.StatusCode.UNKNOWN, status.message)
+            self._record(Call(rpc, **note))
+            return response if response is not None else response_cls()
+
+        return handle
+
+    def _unimplemented(self, rpc: str) -> Callable[[Any, grpc.ServicerContext], Any]:
+        def handle(request: Any, context: grpc.ServicerContext) -> Any:
+            self._record(Call(rpc, error_code=-1), missing=rpc)
+            context.abort(grpc.StatusCode.UNIMPLEMENTED, f"{rpc} is not emulated")
+
+        return handle
+
+    def _record(self, call: Call, missing: str = "") -> None:
+        with self._log_lock:
+            self.running.log.append(call)
+            if missing:
+                self.running.unimplemented.append(missing)
+
+    def _no_attribute(self, rpc: str, attribute: int, task: str = "") -> DaqmxStatus:
+        with self._log_lock:
+            self.running.unimplemented.append(f"{rpc}(0x{attribute:x})")
+        return DaqmxStatus(
+            st.ATTRIBUTE_NOT_SUPPORTED_IN_TASK_CONTEXT,
+            task,
+            property=f"0x{attribute:x}",
+            emulator="this property is not emulated",
+        )
+
+    # ---- system, device, errors -----------------------------------------------------------
+    def GetSystemInfoAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
+        versions = dict(zip((0x1272, 0x1923, 0x2F22), DRIVER_VERSION, strict=True))
+        if note["attribute"] not in versions:
+            raise self._no_attribute("GetSystemInfoAttributeUInt32", note["attribute"])
+        return self.pb.GetSystemInfoAttributeUInt32Response(value=versions[note["attribute"]])
+
+    def GetDeviceAttributeString(self, request: Any, note: dict[str, Any]) -> Any:
+        note["channel"] = request.device_name
+        card = self.system._card(request.device_name)
+        name = self.system.device_name(request.device_name)
+        values = {
+            0x0631: card.product_type,
+            0x231E: ", ".join(f"{name}/ao{i}" for i in range(card.ao_channels)),
+            0x231D: ", ".join(f"{name}/ai{i}" for i in range(card.ai_channels)),
+        }
+        if note["attribute"] not in values:
+            raise self._no_attribute("GetDeviceAttributeString", note["attribute"])
+        return self.pb.GetDeviceAttributeStringResponse(value=values[note["attribute"]])
+
+    def GetDeviceAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
+        note["channel"] = request.device_name
+        card = self.system._card(request.device_name)
+        if note["attribute"] != 0x0632:  # DAQmx_Dev_SerialNum
+            raise self._no_attribute("GetDeviceAttributeUInt32", note["attribute"])
+        return self.pb.GetDeviceAttributeUInt32Response(value=card.serial)
+
+    def GetErrorString(self, request: Any, note: dict[str, Any]) -> Any:
+        return self.pb.GetErrorStringResponse(error_string=st.describe(request.error_code))
+
+    # ---- task life cycle ------------------------------------------------------------------
+    def CreateTask(self, request: Any, note: dict[str, Any]) -> Any:
+        name = self.system.create_task(request.session_name)
+        note["task"] = name
+        return self.pb.CreateTaskResponse(task={"name": name}, new_session_initialized=True)
+
+    def StartTask(self, request: Any, note: dict[str, Any]) -> None:
+        self.system.start(request.task.name)
+
+    def StopTask(self, request: Any, note: dict[str, Any]) -> None:
+        self.system.stop(request.task.name)
+
+    def ClearTask(self, request: Any, note: dict[str, Any]) -> None:
+        self.system.clear(request.task.name)
+
+    def WaitUntilTaskDone(self, request: Any, note: dict[str, Any]) -> None:
+        self.system.wait_until_done(request.task.name, request.time_to_wait)
+
+    def IsTaskDone(self, request: Any, note: dict[str, Any]) -> Any:
+        done = self.system.is_done(request.task.name)
+        return self.pb.IsTaskDoneResponse(is_task_done=done)
+
+    def GetTaskAttributeString(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        values = {
+            0x1276: task.name,
+            0x1273: ", ".join(task.physical),
+            0x230E: task.device,
+        }
+        if note["attribute"] not in values:
+            raise self._no_attribute("GetTaskAttributeString", note["attribute"], task.name)
+        return self.pb.GetTaskAttributeStringResponse(value=values[note["attribute"]])
+
+    def GetTaskAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        if note["attribute"] != 0x2181:  # DAQmx_Task_NumChans
+            raise self._no_attribute("GetTaskAttributeUInt32", note["attribute"], task.name)
+        return self.pb.GetTaskAttributeUInt32Response(value=len(task.channels))
+
+    # ---- channels -------------------------------------------------------------------------
+    def CreateAOVoltageChan(self, request: Any, note: dict[str, Any]) -> None:
+        self._create_channel("ao", request, note)
+
+    def CreateAIVoltageChan(self, request: Any, note: dict[str, Any]) -> None:
+        self._create_channel("ai", request, note)
+
+    def _create_channel(self, kind: str, request: Any, note: dict[str, Any]) -> None:
+        note.update(channel=request.physical_channel, min_v=request.min_val, max_v=request.max_val)
+        if _enum(request, "units") != _VOLTS or request.custom_scale_name:
+            raise DaqmxStatus(
+                st.INVALID_ATTRIBUTE_VALUE,
+                request.task.name,
+                property=f"DAQmx_{kind.upper()}_Voltage_Units",
+                emulator="only volts are emulated",
+            )
+        self.system.add_channels(
+            request.task.name, kind, request.physical_channel, request.min_val, request.max_val
+        )
+
+    def GetChanAttributeInt32(self, request: Any, note: dict[str, Any]) -> Any:
+        note["channel"] = request.channel
+        chans = self.system.channels(request.task.name, request.channel)
+        if note["attribute"] != 0x187F:  # DAQmx_ChanType
+            raise self._no_attribute("GetChanAttributeInt32", note["attribute"], request.task.name)
+        return self.pb.GetChanAttributeInt32Response(value_raw=_CHAN_TYPE[chans[0].kind])
+
+    def SetChanAttributeBool(self, request: Any, note: dict[str, Any]) -> None:
+        note.update(channel=request.channel, value=request.value)
+        if note["attribute"] != 0x183A:  # DAQmx_AO_UseOnlyOnBrdMem
+            raise self._no_attribute("SetChanAttributeBool", note["attribute"], request.task.name)
+        self.system.set_onboard_only(request.task.name, request.channel, request.value)
+
+    def GetChanAttributeBool(self, request: Any, note: dict[str, Any]) -> Any:
+        note["channel"] = request.channel
+        chans = self.system.channels(request.task.name, request.channel)
+        if note["attribute"] != 0x183A:
+            raise self._no_attribute("GetChanAttributeBool", note["attribute"], request.task.name)
+        return self.pb.GetChanAttributeBoolResponse(value=all(c.onboard_only for c in chans))
+
+    # ---- timing, buffer, regeneration, triggers ------------------------------------------
+    def CfgSampClkTiming(self, request: Any, note: dict[str, Any]) -> None:
+        mode = _SAMPLE_MODES.get(_enum(request, "sample_mode"), "hw-timed single point")
+        note.update(
+            rate_hz=request.rate,
+            sample_mode=mode,
+            samples_per_channel=request.samps_per_chan,
+            terminal=request.source,
+        )
+        self.system.cfg_timing(
+            request.task.name, request.rate, mode, request.samps_per_chan, request.source
+        )
+
+    def GetTimingAttributeDouble(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        if note["attribute"] != 0x1344:  # DAQmx_SampClk_Rate
+            raise self._no_attribute("GetTimingAttributeDouble", note["attribute"], task.name)
+        return self.pb.GetTimingAttributeDoubleResponse(value=task.rate_hz)
+
+    def SetWriteAttributeInt32(self, request: Any, note: dict[str, Any]) -> None:
+        value = _enum(request, "value")
+        if note["attribute"] != 0x1453 or value not in (
+            _ALLOW_REGENERATION,
+            _DONT_ALLOW_REGENERATION,
+        ):
+            raise self._no_attribute("SetWriteAttributeInt32", note["attribute"], request.task.name)
+        note.update(regeneration=value == _ALLOW_REGENERATION, value=value)
+        self.system.set_regeneration(request.task.name, value == _ALLOW_REGENERATION)
+
+    def GetWriteAttributeInt32(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        if note["attribute"] != 0x1453:  # DAQmx_Write_RegenMode
+            raise self._no_attribute("GetWriteAttributeInt32", note["attribute"], task.name)
+        value = _ALLOW_REGENERATION if task.regeneration else _DONT_ALLOW_REGENERATION
+        return self.pb.GetWriteAttributeInt32Response(value_raw=value)
+
+    def GetWriteAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        if note["attribute"] != 0x217E:  # DAQmx_Write_NumChans: the stream writers check it
+            raise self._no_attribute("GetWriteAttributeUInt32", note["attribute"], task.name)
+        return self.pb.GetWriteAttributeUInt32Response(value=len(task.channels))
+
+    def GetWriteAttributeUInt64(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        values = {0x192B: task.generated, 0x1458: task.written}  # TotalSampPerChan{Generated,..}
+        if note["attribute"] not in values:
+            raise self._no_attribute("GetWriteAttributeUInt64", note["attribute"], task.name)
+        return self.pb.GetWriteAttributeUInt64Response(value=values[note["attribute"]])
+
+    def SetBufferAttributeUInt32(self, request: Any, note: dict[str, Any]) -> None:
+        note.update(samples_per_channel=request.value, value=request.value)
+        if note["attribute"] != 0x186D:  # DAQmx_Buf_Output_BufSize
+            raise self._no_attribute(
+                "SetBufferAttributeUInt32", note["attribute"], request.task.name
+            )
+        self.system.set_buffer_samples(request.task.name, request.value)
+
+    def GetBufferAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        card = self.system._card(task.device)
+        values = {0x186D: task.buffer_samples, 0x230B: card.ao_fifo_samples}
+        if note["attribute"] not in values:
+            raise self._no_attribute("GetBufferAttributeUInt32", note["attribute"], task.name)
+        return self.pb.GetBufferAttributeUInt32Response(value=values[note["attribute"]])
+
+    def CfgDigEdgeStartTrig(self, request: Any, note: dict[str, Any]) -> None:
+        note["terminal"] = request.trigger_source
+        self.system.set_start_trigger(request.task.name, request.trigger_source)
+
+    def DisableStartTrig(self, request: Any, note: dict[str, Any]) -> None:
+        self.system.set_start_trigger(request.task.name, "")
+
+    def SetExportedSignalAttributeString(self, request: Any, note: dict[str, Any]) -> None:
+        note["terminal"] = request.value
+        signal = _EXPORTED.get(note["attribute"])
+        if signal is None:
+            raise self._no_attribute(
+                "SetExportedSignalAttributeString", note["attribute"], request.task.name
+            )
+        self.system.export_signal(request.task.name, signal, request.value)
+
+    def ResetExportedSignalAttribute(self, request: Any, note: dict[str, Any]) -> None:
+        signal = _EXPORTED.get(note["attribute"])
+        if signal is None:
+            raise self._no_attribute(
+                "ResetExportedSignalAttribute", note["attribute"], request.task.name
+            )
+        self.system.export_signal(request.task.name, signal, "")
+
+    # ---- data -----------------------------------------------------------------------------
+    def WriteAnalogF64(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        n, channels = request.num_samps_per_chan, max(len(task.channels), 1)
+        flat = np.asarray(request.write_array, dtype=np.float64)
+        note["samples_per_channel"] = n
+        if n < 0 or flat.size != n * channels:
+            raise DaqmxStatus(
+                st.INCONSISTENT_NUM_SAMPLES_TO_WRITE,
+                task.name,
+                number_of_samples_per_channel=n,
+                data_array_size=flat.size,
+            )
+        if _enum(request, "data_layout") == _GROUP_BY_CHANNEL:
+            block = flat.reshape(channels, n)
+        else:
+            block = flat.reshape(n, channels).T
+        note["data_v"] = block
+        written = self.system.write(task.name, block, request.auto_start)
+        return self.pb.WriteAnalogF64Response(samps_per_chan_written=written)
+
+    def ReadAnalogF64(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        block = self.system.read(task.name, request.num_samps_per_chan, request.timeout)
+        note["samples_per_channel"] = int(block.shape[1])
+        layout_by_channel = _enum(request, "fill_mode") == _GROUP_BY_CHANNEL
+        flat = block.ravel() if layout_by_channel else block.T.ravel()
+        return self.pb.ReadAnalogF64Response(
+            read_array=flat.tolist(), samps_per_chan_read=int(block.shape[1])
+        )
+
+
+def _enum(request: Any, name: str) -> int:
+    """An enum field sent either as the enum (``name``) or raw (``name_raw``)."""
+    which = request.WhichOneof(f"{name}_enum") or f"{name}_raw"
+    return int(getattr(request, which))

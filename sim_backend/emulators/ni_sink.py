@@ -1,0 +1,92 @@
+"""Where the emulated NI cards' signals go, and where their inputs come from.
+
+The emulator owns no physics and no clock. Every AO sample the emulated DAC outputs is handed,
+in output order, to an `AoSink` (later: the SimBench, which runs the physics on its virtual
+clock); every AI sample an emulated input card reads comes from an `AiSource`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+
+class AoSink(Protocol):
+    """Receives what an emulated AO task outputs. Channel names are physical ("Dev1/ao0").
+
+    Calls for one task arrive in this order: ``start``, ``write`` (one or more), ``stop``.
+    The emulator calls the sink from gRPC worker threads, one call at a time.
+    """
+
+    def start(self, task: str, channels: tuple[str, ...], rate_hz: float, repeat: bool) -> None:
+        """Output starts now (software start or start trigger): the next sample is at t = 0.
+
+        ``repeat`` is True for a continuous regenerating task: the device repeats the most
+        recent block given to ``write`` until ``stop``, for as long as the sink's clock runs.
+        """
+
+    def write(
+        self, task: str, channels: tuple[str, ...], rate_hz: float, samples_v: np.ndarray
+    ) -> None:
+        """``samples_v`` (channels, n) in volts leave the DAC right after the previous block."""
+
+    def stop(self, task: str) -> None:
+        """Output has ended (finite task done, StopTask or ClearTask); the DAC holds its value."""
+
+
+class AiSource(Protocol):
+    """Supplies what an emulated AI task measures."""
+
+    def read(self, task: str, channels: tuple[str, ...], rate_hz: float, n: int) -> np.ndarray:
+        """The next ``n`` samples per channel, (channels, n) in volts, at ``rate_hz``."""
+        ...
+
+
+@dataclass(frozen=True, eq=False)
+class AoBlock:
+    task: str
+    channels: tuple[str, ...]
+    rate_hz: float
+    samples_v: np.ndarray
+
+
+@dataclass
+class RecordingSink:
+    """Keeps every call; the default sink, and what the tests assert on."""
+
+    blocks: list[AoBlock] = field(default_factory=list)
+    events: list[tuple[str, str]] = field(default_factory=list)  # ("start"|"write"|"stop", task)
+    repeating: set[str] = field(default_factory=set)
+
+    def start(self, task: str, channels: tuple[str, ...], rate_hz: float, repeat: bool) -> None:
+        self.events.append(("start", task))
+        if repeat:
+            self.repeating.add(task)
+
+    def write(
+        self, task: str, channels: tuple[str, ...], rate_hz: float, samples_v: np.ndarray
+    ) -> None:
+        self.events.append(("write", task))
+        self.blocks.append(AoBlock(task, channels, rate_hz, samples_v.copy()))
+
+    def stop(self, task: str) -> None:
+        self.events.append(("stop", task))
+
+    def output_v(self, channel: str) -> np.ndarray:
+        """Everything ``channel`` output, across tasks, in order (each block once)."""
+        parts = [
+            b.samples_v[b.channels.index(channel)] for b in self.blocks if channel in b.channels
+        ]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+
+@dataclass
+class SilentSource:
+    """An AI source that measures ``level_v`` on every channel."""
+
+    level_v: float = 0.0
+
+    def read(self, task: str, channels: tuple[str, ...], rate_hz: float, n: int) -> np.ndarray:
+        return np.full((len(channels), n), self.level_v)
