@@ -14,6 +14,7 @@ import numpy as np
 from labrig.analysis import StepSummary, analyse_cycles
 from labrig.waveforms import PowerDrive, SawtoothDrive
 from sim_backend.physics import SPA_DELAY_SAMPLES, FrictionParams, Rotor, Trajectory
+from sim_backend.physics.spa import SpaResponse
 
 Drive = PowerDrive | SawtoothDrive
 
@@ -36,7 +37,7 @@ class SimulatedRun:
 def simulate(params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) -> SimulatedRun:
     """Drive the rotor from rest for ``cycles`` periods and analyse every cycle."""
     drive_v = drive.samples(rate_hz, cycles)
-    trajectory = Rotor(params, rate_hz).advance(drive_v * params.stroke_m_per_v)
+    trajectory = Rotor(params, rate_hz).advance(SpaResponse(params, rate_hz)(drive_v))
     summary = analyse_cycles(
         trajectory.angle_rad,
         rate_hz,

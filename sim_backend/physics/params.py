@@ -34,7 +34,7 @@ class FrictionParams:
 
     radius_m: float = 2e-3
     """Contact radius R of the rotor [m]."""
-    inertia_kg_m2: float = 1.9e-9
+    inertia_kg_m2: float = 2.1e-9
     """Rotor moment of inertia I, without the load [kg·m²]: the bare steel cylinder's 1.7e-9
     plus the sensing sheet and weight holder it carries; calibrated, see docs/physics.md."""
     contacts: int = 2
@@ -55,6 +55,10 @@ class FrictionParams:
     """Voltage at which the stroke `stroke_m` is specified [V]."""
     gravity_m_s2: float = STANDARD_GRAVITY_M_S2
     """Gravitational acceleration g [m/s²]."""
+    spa_resonance_hz: float = 100e3
+    """Resonance of the SPA's shear motion [Hz]; 0 means an ideal, rigid SPA."""
+    spa_damping_ratio: float = 0.7
+    """Damping ratio ζ of that resonance."""
 
     def __post_init__(self) -> None:
         if self.load_arm_m is None:
@@ -147,6 +151,11 @@ class FrictionParams:
                 and self.load_kg >= 0):
             raise ConfigError(f"load_kg={self.load_kg!r} is not allowed: it must be a finite "
                               f"number >= 0")
+        for name in ("spa_resonance_hz", "spa_damping_ratio"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name}={value!r} is not allowed: it must be a finite "
+                                  f"number >= 0")
         self._validate_load()
 
     def _validate_load(self) -> None:

@@ -19,8 +19,6 @@ from sim_backend.physics import (
     Rotor,
     RotorState,
     Trajectory,
-    critical_n,
-    phi0_rad,
     predicted_mode,
     slip_onset_s,
     step_without_loss_rad,
@@ -29,7 +27,10 @@ from sim_backend.physics import (
 
 V0, F_HZ, T1, DT1 = 100.0, 500.0, 1e-3, 20e-6
 RATE = 1e6
-PAPER = PRESETS["paper"]
+# PHYSICS.md's table values (I = 1.7e-9) on the bare integrator (rigid SPA): the numbers
+# below are checkable by hand. The calibrated preset's six findings, through the whole
+# simulation (SPA resonance included), are tested with `labrig reproduce`.
+PAPER = PRESETS["paper"].with_values(inertia_kg_m2=1.7e-9)
 PHI0 = 117e-6
 
 Drive = PowerDrive | SawtoothDrive
@@ -227,12 +228,12 @@ def _grid(mode: Mode, ns: list[float]) -> list[tuple[float, float, float]]:
     return points
 
 
-STICK_SHOOT_GRID = _grid(Mode.STICK_SHOOT, [2, 3, 4, 6, 8, 10, 12, 14, 15, 16])
+STICK_SHOOT_GRID = _grid(Mode.STICK_SHOOT, [2, 3, 4, 6, 8, 10, 12, 14, 16])
 
 
 def test_the_stick_shoot_grid_covers_the_paper_range() -> None:
     assert len(STICK_SHOOT_GRID) > 40
-    assert (0.0, 0.06, 15) in STICK_SHOOT_GRID and (1.5, 0.06, 4) in STICK_SHOOT_GRID
+    assert (0.0, 0.06, 16) in STICK_SHOOT_GRID and (1.5, 0.06, 4) in STICK_SHOOT_GRID
 
 
 @pytest.mark.parametrize(("load_g", "preload_n", "n"), STICK_SHOOT_GRID)
@@ -300,62 +301,3 @@ def test_rate_dependence_is_the_half_sample_corner(load_g: float, preload_n: flo
     predicted = (step_without_loss_rad(p, V0, T1, n, 250e3)
                  - step_without_loss_rad(p, V0, T1, n, 2e6))
     assert change == pytest.approx(predicted, abs=1e-3 * stick_shoot_step_rad(p, V0, T1, n))
-
-
-# --- the six findings of PHYSICS.md (calibrated preset) --------------------------------------
-
-NS = list(range(1, 31))
-
-
-def _steps_vs_n(params: FrictionParams) -> np.ndarray:
-    return np.array([steady_step(params, power(n)) for n in NS])
-
-
-def _best_n(params: FrictionParams) -> int:
-    return NS[int(np.argmax(_steps_vs_n(params)))]
-
-
-def test_finding_1_optimal_n_falls_with_load() -> None:
-    steps_0g = _steps_vs_n(loaded(0.0))
-    best = {g: _best_n(loaded(g)) for g in (0.0, 1.0, 1.5)}
-    # rises, peaks, falls
-    assert steps_0g[0] < steps_0g.max() and steps_0g[-1] < 0.9 * steps_0g.max()
-    # 0 g: the knee (mode change) is at n* = 15.2; the maximum is a plateau just past it,
-    # at 18 (n = 17…19 within 0.5 %), inside the paper's "about 16–18"
-    assert critical_n(loaded(0.0), V0, T1) == pytest.approx(15.2, abs=0.1)
-    assert best[0.0] == 18
-    assert np.all(steps_0g[16:19] > 0.995 * steps_0g.max())
-    assert 4 <= best[1.0] <= 10
-    assert best[1.5] < best[1.0] < best[0.0]
-
-
-def test_finding_2_best_step_at_0_g_is_185_urad_within_15_percent() -> None:
-    assert _steps_vs_n(loaded(0.0)).max() == pytest.approx(185e-6, rel=0.15)
-
-
-def test_finding_3_large_overshoot_at_n16_0_g() -> None:
-    p = loaded(0.0)
-    assert backward_travel_rad(p, power(16)) == 0.0
-    overshoot = steady_step(p, power(16)) - phi0_rad(p, V0)
-    assert overshoot >= 0.5 * PHI0
-
-
-@pytest.mark.parametrize("drive", [PowerDrive(V0, F_HZ, 1, T1, DT1),
-                                   SawtoothDrive(V0, F_HZ, 0.99)], ids=["n=1", "sawtooth-99%"])
-def test_finding_4_sawtooth_falls_short_and_more_so_with_load(drive: Drive) -> None:
-    shortfall = {g: PHI0 - steady_step(loaded(g), drive) for g in (0.0, 0.5, 1.0, 1.25, 1.5)}
-    assert all(s > 0 for s in shortfall.values())
-    assert shortfall[0.5] < shortfall[1.0] < shortfall[1.25] < shortfall[1.5]
-    assert shortfall[1.5] > 2 * shortfall[0.5]
-
-
-def test_finding_5_low_preload_lowers_the_best_n_and_too_low_is_refused() -> None:
-    assert _best_n(loaded(1.0, 0.04)) < _best_n(loaded(1.0, 0.06))
-    with pytest.raises(ConfigError, match=r"exceeds what preload_n=0\.02 can hold"):
-        loaded(1.0, 0.02)
-
-
-def test_finding_6_no_step_loss_at_1_g_n10() -> None:
-    p = loaded(1.0)
-    assert backward_travel_rad(p, power(10)) == 0.0
-    assert steady_step(p, power(10)) > PHI0

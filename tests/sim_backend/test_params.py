@@ -15,7 +15,7 @@ G = 9.80665
 def test_paper_preset_is_the_default() -> None:
     p = PRESETS["paper"]
     assert p == FrictionParams()
-    assert (p.radius_m, p.inertia_kg_m2, p.contacts, p.preload_n) == (2e-3, 1.9e-9, 2, 0.06)
+    assert (p.radius_m, p.inertia_kg_m2, p.contacts, p.preload_n) == (2e-3, 2.1e-9, 2, 0.06)
     assert p.static_friction == 0.20
     assert 0.15 <= p.kinetic_friction <= 0.19
     assert p.load_kg == 0.0
@@ -35,14 +35,14 @@ def test_derived_quantities_in_si_units() -> None:
                             p.inertia_eff_kg_m2)
     assert p.critical_accel_rad_s2 == pytest.approx((m_s - m_l) / i_eff)  # ≈ 4981 rad/s²
     assert p.shoot_decel_rad_s2 == pytest.approx((m_k + m_l) / i_eff)
-    assert FrictionParams().critical_accel_rad_s2 == pytest.approx(4.8e-5 / 1.9e-9)
+    assert FrictionParams().critical_accel_rad_s2 == pytest.approx(4.8e-5 / 2.1e-9)
 
 
 def test_explicit_load_arm_is_kept() -> None:
     p = FrictionParams(load_kg=1e-3, load_arm_m=1e-3)
     assert p.load_arm_m == 1e-3
     assert p.load_torque_n_m == pytest.approx(1e-3 * G * 1e-3)
-    assert p.inertia_eff_kg_m2 == pytest.approx(1.9e-9 + 1e-3 * 1e-6)
+    assert p.inertia_eff_kg_m2 == pytest.approx(2.1e-9 + 1e-3 * 1e-6)
 
 
 def test_to_dict_and_with_values() -> None:
@@ -50,7 +50,7 @@ def test_to_dict_and_with_values() -> None:
     d = p.to_dict()
     assert list(d) == ["radius_m", "inertia_kg_m2", "contacts", "preload_n", "static_friction",
                        "kinetic_friction", "load_kg", "load_arm_m", "stroke_m",
-                       "stroke_ref_v", "gravity_m_s2"]
+                       "stroke_ref_v", "gravity_m_s2", "spa_resonance_hz", "spa_damping_ratio"]
     assert FrictionParams(**d) == p  # type: ignore[arg-type]
     q = p.with_values(load_kg=0.5e-3)
     assert q.load_kg == 0.5e-3 and p.load_kg == 0.0
