@@ -50,6 +50,7 @@ _SAMPLE_MODES = {10178: FINITE, 10123: CONTINUOUS}
 _ALLOW_REGENERATION, _DONT_ALLOW_REGENERATION = 10097, 10158
 _CHAN_TYPE = {"ao": 10102, "ai": 10100}
 _VOLTS = 10348
+_USAGE_VOLTAGE = 10322
 _GROUP_BY_CHANNEL = 0
 _EXPORTED = {0x0584: "start_trigger", 0x1663: "sample_clock"}  # *_OutputTerm attributes
 
@@ -317,9 +318,13 @@ class _Service:
     def GetChanAttributeInt32(self, request: Any, note: dict[str, Any]) -> Any:
         note["channel"] = request.channel
         chans = self.system.channels(request.task.name, request.channel)
-        if note["attribute"] != 0x187F:  # DAQmx_ChanType
+        values = {
+            0x187F: _CHAN_TYPE[chans[0].kind],  # DAQmx_ChanType
+            0x0695: _USAGE_VOLTAGE,  # DAQmx_AI_MeasType (Task.read asks)
+        }
+        if note["attribute"] not in values:
             raise self._no_attribute("GetChanAttributeInt32", note["attribute"], request.task.name)
-        return self.pb.GetChanAttributeInt32Response(value_raw=_CHAN_TYPE[chans[0].kind])
+        return self.pb.GetChanAttributeInt32Response(value_raw=values[note["attribute"]])
 
     def SetChanAttributeBool(self, request: Any, note: dict[str, Any]) -> None:
         note.update(channel=request.channel, value=request.value)
@@ -443,6 +448,18 @@ class _Service:
         note["data_v"] = block
         written = self.system.write(task.name, block, request.auto_start)
         return self.pb.WriteAnalogF64Response(samps_per_chan_written=written)
+
+    def GetReadAttributeString(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        if note["attribute"] != 0x1823:  # DAQmx_Read_ChannelsToRead
+            raise self._no_attribute("GetReadAttributeString", note["attribute"], task.name)
+        return self.pb.GetReadAttributeStringResponse(value=", ".join(task.physical))
+
+    def GetReadAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
+        task = self.system.task(request.task.name)
+        if note["attribute"] != 0x217B:  # DAQmx_Read_NumChans: the stream readers check it
+            raise self._no_attribute("GetReadAttributeUInt32", note["attribute"], task.name)
+        return self.pb.GetReadAttributeUInt32Response(value=len(task.channels))
 
     def ReadAnalogF64(self, request: Any, note: dict[str, Any]) -> Any:
         task = self.system.task(request.task.name)
