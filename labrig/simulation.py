@@ -13,10 +13,11 @@ import numpy as np
 
 from labrig.analysis import StepSummary, analyse_cycles
 from labrig.waveforms import PowerDrive, SawtoothDrive
-from sim_backend.physics import SPA_DELAY_SAMPLES, FrictionParams, Rotor, Trajectory
+from sim_backend.physics import SPA_DELAY_SAMPLES, FrictionParams, Rotor, Trajectory, phi0_rad
 from sim_backend.physics.spa import SpaResponse
 
 Drive = PowerDrive | SawtoothDrive
+LOSS_TOLERANCE = 1e-3  # backward travel below this share of φ0 does not make a stick-slip cycle
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,5 +48,7 @@ def simulate(params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) 
         direction=1 if drive.direction == "forward" else -1,
         # the SPA's turn at the end of the rise acts in the interval after that sample
         lag_samples=math.floor(SPA_DELAY_SAMPLES),
+        # the SPA's ringing after the return drags a few nrad back: not a step loss
+        loss_tolerance_rad=LOSS_TOLERANCE * phi0_rad(params, drive.amplitude_v),
     )
     return SimulatedRun(params, drive, rate_hz, drive_v, trajectory, summary)

@@ -37,8 +37,7 @@ def _require_positive(name: str, value: float) -> None:
 
 def _require_direction(direction: str) -> None:
     if direction not in ("forward", "backward"):
-        raise ConfigError(f"direction={direction!r} is not allowed: use 'forward' or "
-                          f"'backward'")
+        raise ConfigError(f"direction={direction!r} is not allowed: use 'forward' or 'backward'")
 
 
 def _period_samples(frequency_hz: float, rate_hz: float) -> int:
@@ -49,7 +48,8 @@ def _period_samples(frequency_hz: float, rate_hz: float) -> int:
         raise ConfigError(
             f"frequency_hz={frequency_hz:g} at rate_hz={rate_hz:g} gives {exact:.6g} samples "
             f"per period: it must be a whole number >= 1 (choose rate_hz a multiple of "
-            f"frequency_hz)")
+            f"frequency_hz)"
+        )
     return n
 
 
@@ -79,8 +79,10 @@ class SawtoothDrive:
         _require_positive("amplitude_v", self.amplitude_v)
         _require_positive("frequency_hz", self.frequency_hz)
         if not (isinstance(self.rise_fraction, int | float) and 0 < self.rise_fraction < 1):
-            raise ConfigError(f"rise_fraction={self.rise_fraction!r} is not allowed: it must "
-                              f"be strictly between 0 and 1")
+            raise ConfigError(
+                f"rise_fraction={self.rise_fraction!r} is not allowed: it must "
+                f"be strictly between 0 and 1"
+            )
         _require_direction(self.direction)
 
     @property
@@ -106,8 +108,10 @@ class SawtoothDrive:
         """`cycles` periods of the drive at `rate_hz` [V], sample i at time i/rate_hz."""
         t_s, _ = _cycle_times_s(self.frequency_hz, rate_hz, cycles)
         rise_s = self.rise_s
-        volts = np.where(t_s <= rise_s, t_s / rise_s,
-                         (self.period_s - t_s) / self.return_s) * self.amplitude_v
+        volts = (
+            np.where(t_s <= rise_s, t_s / rise_s, (self.period_s - t_s) / self.return_s)
+            * self.amplitude_v
+        )
         return np.tile(_orient(volts, self.amplitude_v, self.direction), cycles)
 
 
@@ -130,7 +134,8 @@ class PowerDrive:
         if self.rise_s + self.return_s > period_s * (1 + 1e-12):
             raise ConfigError(
                 f"rise_s + return_s = {self.rise_s:g} + {self.return_s:g} s exceeds the "
-                f"period 1/frequency_hz = {period_s:g} s: they must fit in one period")
+                f"period 1/frequency_hz = {period_s:g} s: they must fit in one period"
+            )
         _require_direction(self.direction)
 
     @property

@@ -87,8 +87,9 @@ class SecondOrderLowPass:
     """A resonance at ``resonance_hz`` with damping ratio ``damping`` (bilinear transform,
     pre-warped at the resonance), unity gain at DC; starts at rest at ``initial``."""
 
-    def __init__(self, resonance_hz: float, damping: float, rate_hz: float,
-                 initial: float = 0.0) -> None:  # fmt: skip
+    def __init__(
+        self, resonance_hz: float, damping: float, rate_hz: float, initial: float = 0.0
+    ) -> None:
         w0 = 2.0 * math.pi * resonance_hz / rate_hz
         alpha = math.sin(w0) * damping  # sin(w0) / (2Q) with Q = 1 / (2 damping)
         cos_w0, a0 = math.cos(w0), 1.0 + math.sin(w0) * damping

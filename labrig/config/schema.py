@@ -58,7 +58,7 @@ class SensorConfig:
     range_m: float = _opt(2e-3, gt=0, doc="probe measuring range, m")
     radius_m: float = _opt(3e-3, gt=0, doc="radius of the sensing sheet on the rotor, m")
     averaging: int = _opt(1, ge=1, doc="readings averaged per sample")
-    noise_m: float = _opt(10e-9, ge=0, doc="simulated RMS noise, m")
+    noise_m: float = _opt(30e-9, ge=0, doc="simulated RMS noise, m")
     bandwidth_hz: float = _opt(20_000.0, gt=0, doc="simulated -3 dB bandwidth, Hz")
     sync: str = _opt("ao-start-trigger", choices=("ao-start-trigger", "software"))
     host: str | None = _opt(None, doc="capancdt6200: controller address")
@@ -76,6 +76,7 @@ class SimConfig:
     preset: str = _opt("paper", doc="physics preset")
     seed: int = _opt(1, ge=0, doc="seed of all simulated noise")
     realtime: bool = _opt(False, doc="pace the simulated bench to the wall clock")
+    ask_operator: bool = _opt(False, doc="rehearse the bench: ask for load/preload changes")
     physics: dict[str, float] = field(
         default_factory=dict, metadata=limits(doc="overrides of the preset's parameters")
     )

@@ -12,10 +12,23 @@ from labrig.cli.main import main
 from sim_backend.physics import FrictionParams, phi0_rad, stick_shoot_step_rad
 
 PARAM_NAMES = {
-    "radius_m", "inertia_kg_m2", "contacts", "preload_n", "static_friction",
-    "kinetic_friction", "load_kg", "load_arm_m", "stroke_m", "stroke_ref_v",
-    "amplitude_v", "frequency_hz", "rise_s", "return_s", "n", "waveform",
-}  # fmt: skip
+    "radius_m",
+    "inertia_kg_m2",
+    "contacts",
+    "preload_n",
+    "static_friction",
+    "kinetic_friction",
+    "load_kg",
+    "load_arm_m",
+    "stroke_m",
+    "stroke_ref_v",
+    "amplitude_v",
+    "frequency_hz",
+    "rise_s",
+    "return_s",
+    "n",
+    "waveform",
+}
 
 
 def simulate_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict:
@@ -24,8 +37,9 @@ def simulate_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict:
 
 
 def test_json_contract(capsys: pytest.CaptureFixture[str]) -> None:
-    out = simulate_json(capsys, "--n", "8", "--load-g", "0.5", "--cycles", "3",
-                        "--set", "kinetic_friction=0.16")  # fmt: skip
+    out = simulate_json(
+        capsys, "--n", "8", "--load-g", "0.5", "--cycles", "3", "--set", "kinetic_friction=0.16"
+    )
     assert set(out["params"]) >= PARAM_NAMES
     assert out["params"]["load_kg"] == pytest.approx(0.5e-3)
     assert out["params"]["kinetic_friction"] == 0.16

@@ -19,7 +19,7 @@ def test_period_is_a_whole_number_of_samples_and_cycles_start_on_it() -> None:
     assert v.dtype == np.float64 and v.shape == (5 * n,)
     for k in range(5):  # cycle k starts exactly at sample k·N, and every cycle is the same
         assert v[k * n] == 0.0
-        assert np.array_equal(v[k * n:(k + 1) * n], v[:n])
+        assert np.array_equal(v[k * n : (k + 1) * n], v[:n])
 
 
 def test_power_drive_values_at_the_sample_instants() -> None:
@@ -57,8 +57,7 @@ def test_n1_power_drive_is_the_sawtooth_with_rise_t1() -> None:
     power = PowerDrive(100.0, f_hz, 1, rise_s, 1 / f_hz - rise_s)
     saw = SawtoothDrive(100.0, f_hz, rise_s * f_hz)
     assert power.rise_s == pytest.approx(saw.rise_s)
-    np.testing.assert_allclose(power.samples(RATE, 3), saw.samples(RATE, 3), rtol=0,
-                               atol=1e-12)
+    np.testing.assert_allclose(power.samples(RATE, 3), saw.samples(RATE, 3), rtol=0, atol=1e-12)
 
 
 def test_rates_that_do_not_divide_the_period_are_refused() -> None:
@@ -71,18 +70,27 @@ def test_rates_that_do_not_divide_the_period_are_refused() -> None:
         PAPER_DRIVE.period_samples(-1e6)
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"rise_s": 1.99e-3}, r"rise_s \+ return_s = 0.00199 \+ 2e-05 s exceeds the period"),
-    ({"n": 0.0}, r"n=0.0 is not allowed"),
-    ({"n": -2.0}, r"n=-2.0 is not allowed"),
-    ({"amplitude_v": 0.0}, r"amplitude_v=0.0"),
-    ({"frequency_hz": float("nan")}, r"frequency_hz=nan"),
-    ({"return_s": 0.0}, r"return_s=0.0"),
-    ({"direction": "sideways"}, r"direction='sideways'.*'forward' or 'backward'"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"rise_s": 1.99e-3}, r"rise_s \+ return_s = 0.00199 \+ 2e-05 s exceeds the period"),
+        ({"n": 0.0}, r"n=0.0 is not allowed"),
+        ({"n": -2.0}, r"n=-2.0 is not allowed"),
+        ({"amplitude_v": 0.0}, r"amplitude_v=0.0"),
+        ({"frequency_hz": float("nan")}, r"frequency_hz=nan"),
+        ({"return_s": 0.0}, r"return_s=0.0"),
+        ({"direction": "sideways"}, r"direction='sideways'.*'forward' or 'backward'"),
+    ],
+)
 def test_power_drive_validation(kwargs: dict[str, object], match: str) -> None:
-    args: dict[str, object] = {"amplitude_v": 100.0, "frequency_hz": 500.0, "n": 4.0,
-                               "rise_s": 1e-3, "return_s": 20e-6, "direction": "forward"}
+    args: dict[str, object] = {
+        "amplitude_v": 100.0,
+        "frequency_hz": 500.0,
+        "n": 4.0,
+        "rise_s": 1e-3,
+        "return_s": 20e-6,
+        "direction": "forward",
+    }
     args.update(kwargs)
     with pytest.raises(ConfigError, match=match):
         PowerDrive(**args)  # type: ignore[arg-type]

@@ -1,0 +1,120 @@
+"""Step analysis of measured (noisy, sampled) rotor data, cycle by cycle as it streams in.
+
+The drive periods come from the recorded command: the run engine reports where each cycle
+starts in the drive stream, and sensor samples carry times on the same timebase. Per cycle:
+- the start and end angles are means over a rest window where the drive holds still (the
+  last 40 % of the hold after the return), or, for a drive without a hold (saw-tooth), over
+  ±`BOUNDARY_WINDOW_S` around the cycle boundary;
+- the peak is the maximum of the angle smoothed over `SMOOTH_S` after the rise; overshoot is
+  peak − angle at T1 (read one sensor lag late), loss is peak − end angle;
+- the mode follows from kinematics, with thresholds set by the measured noise.
+Memory is bounded: samples older than the cycle being analysed are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.types import SampleBlock, SampleStatus
+from labrig.analysis.steps import CycleResult, StepSummary
+
+SMOOTH_S = 100e-6  # peak-finding smoothing: longer than a sample, shorter than Δt2
+BOUNDARY_WINDOW_S = 20e-6
+REST_SHARE = 0.4
+STICK_FOLLOW = 0.9  # at T1 a sticking rotor has made ≥ 90 % of φ0 (sensor lag included)
+
+
+@dataclass(frozen=True)
+class CycleTiming:
+    """What the analysis needs to know about the drive, in seconds on the run timebase."""
+
+    period_s: float
+    rise_s: float  # T1
+    hold_from_s: float  # when the drive stops moving within the period (end of the return)
+    direction: int  # +1 forward, -1 backward
+    phi0_rad: float  # ideal step of the drive (S0/R)
+    sensor_radius_m: float  # angle = displacement / radius
+    sensor_lag_s: float = 0.0  # the sensor's delay (1 / (2π bandwidth) for a first-order one)
+
+
+class MeasuredCycles:
+    """Feed `add_cycle(t_start_s)` and sensor blocks; completed cycles come out as they close."""
+
+    def __init__(self, timing: CycleTiming) -> None:
+        self.timing = timing
+        self._starts: list[float] = []
+        self._done: list[CycleResult] = []
+        self._t = np.zeros(0)
+        self._angle = np.zeros(0)
+
+    def add_cycle(self, start_s: float) -> None:
+        self._starts.append(start_s)
+
+    def add_block(self, block: SampleBlock) -> list[CycleResult]:
+        valid = block.status == SampleStatus.VALID
+        self._t = np.concatenate([self._t, block.time_s[valid]])
+        angle = self.timing.direction * block.displacement_m[valid] / self.timing.sensor_radius_m
+        self._angle = np.concatenate([self._angle, angle])
+        closed = []
+        while len(self._done) < len(self._starts):
+            start = self._starts[len(self._done)]
+            end_window = self._rest_window(start + self.timing.period_s)
+            if not self._t.size or self._t[-1] < end_window[1]:
+                break
+            closed.append(self._analyse(len(self._done), start))
+            self._done.append(closed[-1])
+            keep = self._t >= end_window[0]  # the next cycle starts from this window
+            self._t, self._angle = self._t[keep], self._angle[keep]
+        return closed
+
+    def summary(self) -> StepSummary:
+        return StepSummary(tuple(self._done), frequency_hz=1.0 / self.timing.period_s)
+
+    def _rest_window(self, boundary_s: float) -> tuple[float, float]:
+        tm = self.timing
+        hold_s = tm.period_s - tm.hold_from_s
+        if hold_s >= 0.2 * tm.period_s:
+            return boundary_s - REST_SHARE * hold_s, boundary_s
+        return boundary_s - BOUNDARY_WINDOW_S, boundary_s + BOUNDARY_WINDOW_S
+
+    def _values_in(self, window: tuple[float, float]) -> np.ndarray:
+        return self._angle[(self._t >= window[0]) & (self._t < window[1])]
+
+    def _analyse(self, index: int, start_s: float) -> CycleResult:
+        tm = self.timing
+        begin = float(np.mean(self._values_in(self._rest_window(start_s))))
+        rest = self._values_in(self._rest_window(start_s + tm.period_s))
+        end = float(rest.mean())
+        after = self._values_in((start_s + tm.rise_s, start_s + tm.period_s))
+        dt_s = float(np.median(np.diff(self._t))) if self._t.size > 1 else tm.period_s
+        width = max(1, min(after.size, round(SMOOTH_S / dt_s)))
+        smooth = np.convolve(after, np.ones(width) / width, mode="valid")
+        peak = float(smooth.max())
+        # the angle at T1, read one sensor lag later, from the three nearest samples
+        t_rise_end = start_s + tm.rise_s + tm.sensor_lag_s
+        nearest = np.argsort(np.abs(self._t - t_rise_end))[:3]
+        at_rise_end = float(self._angle[nearest].mean())
+        # a difference of smoothed values is real only above ~3 sigma of their noise
+        floor = 3.0 * float(rest.std()) / np.sqrt(width)
+        loss = max(0.0, peak - end)
+        if _drifts(rest):
+            mode = "slip-slip"
+        elif loss > max(floor, 0.02 * tm.phi0_rad):
+            mode = "stick-slip"
+        elif at_rise_end - begin < STICK_FOLLOW * tm.phi0_rad:
+            mode = "stick-slip-shoot"
+        else:
+            mode = "stick-shoot"
+        return CycleResult(index, start_s, end - begin, max(0.0, peak - at_rise_end), loss, mode)
+
+
+def _drifts(rest: np.ndarray) -> bool:
+    """True if the rotor still moves in its rest window: the halves' means differ by > 5 sigma."""
+    half = rest.size // 2
+    if half < 4:
+        return False
+    first, second = rest[:half], rest[half:]
+    sigma = np.sqrt(first.var() / first.size + second.var() / second.size)
+    return bool(abs(second.mean() - first.mean()) > 5.0 * max(sigma, 1e-15))

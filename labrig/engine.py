@@ -1,0 +1,282 @@
+"""The run engine: drive-and-measure runs of a sequence on a rig, leaving 0 V on every exit.
+
+Each sequence point is one run: a continuous, non-regenerating AO task fed one drive period
+at a time, `write_ahead_s` ahead of the output, with the sensor streaming on the AO start
+trigger's timebase. Pausing writes hold blocks (the level a period ends at) instead of
+periods, so a pause falls exactly between cycles and the rotor rests through it. Every way
+out — the end, `abort()`, a device fault, an exception — stops the task, ramps the outputs
+to 0 V at the rig's safe slew and disables the amplifier, and each run's status says how it
+ended. Nothing here depends on Qt: the CLI and the GUI attach as `RunListener`s.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drivers.errors import ConfigError, DeviceFault, LabrigError
+from drivers.types import OutputMode, OutputSetup, SampleBlock
+from labrig.analysis.measured import CycleTiming, MeasuredCycles
+from labrig.analysis.steps import CycleResult, StepSummary
+from labrig.config.resolve import physics_params
+from labrig.rig import Rig, preflight, require_preflight
+from labrig.sequence import MECHANICAL, Point
+from labrig.sequence import Sequence as SequenceFile
+
+WRITE_AHEAD_S = 0.05  # drive queued ahead of the output: > one sensor block, < a pause's lag
+READ_TIMEOUT_S = 1.0
+
+AskOperator = Callable[[str, float], float]  # (parameter, value to set) -> value confirmed
+
+
+class RunControl:
+    """Pause, resume and abort from any thread (a signal handler, a GUI button)."""
+
+    def __init__(self) -> None:
+        self._paused = threading.Event()
+        self._aborted = threading.Event()
+        self.abort_reason = ""
+
+    def pause(self) -> None:
+        self._paused.set()
+
+    def resume(self) -> None:
+        self._paused.clear()
+
+    def abort(self, reason: str = "aborted by the operator") -> None:
+        self.abort_reason = self.abort_reason or reason
+        self._aborted.set()
+
+    @property
+    def paused(self) -> bool:
+        return self._paused.is_set()
+
+    @property
+    def aborted(self) -> bool:
+        return self._aborted.is_set()
+
+
+@dataclass(frozen=True)
+class PointPlan:
+    """A point made concrete before anything is output: drive, physics, checked limits."""
+
+    point: Point
+    drive_daq_v: np.ndarray  # one period, volts at the DAQ
+    timing: CycleTiming
+    physics: dict[str, float | int]  # every physics parameter (simulated rigs), SI
+    seed: int | None
+
+
+@dataclass(frozen=True)
+class PointResult:
+    plan: PointPlan
+    status: str  # "complete", "aborted", "failed: <reason>"
+    summary: StepSummary
+    confirmed: dict[str, float] = field(default_factory=dict)  # mechanical values set by hand
+
+
+class RunListener:
+    """Hooks the engine calls, all on the engine's thread; override what you need."""
+
+    def point_started(
+        self, plan: PointPlan, number: int, total: int, rig: Rig, confirmed: dict[str, float]
+    ) -> None: ...
+    def drive_written(self, samples_daq_v: np.ndarray) -> None: ...
+    def sensor_block(self, block: SampleBlock) -> None: ...
+    def cycle_analysed(self, cycle: CycleResult) -> None: ...
+    def point_finished(self, result: PointResult) -> None: ...
+    def status(self, text: str) -> None: ...
+
+
+class Engine:
+    def __init__(
+        self,
+        rig: Rig,
+        sequence: SequenceFile,
+        *,
+        listeners: Sequence[RunListener] = (),
+        control: RunControl | None = None,
+        ask_operator: AskOperator | None = None,
+        write_ahead_s: float = WRITE_AHEAD_S,
+    ) -> None:
+        self.rig, self.sequence = rig, sequence
+        self.listeners = list(listeners)
+        self.control = control or RunControl()
+        self.ask_operator = ask_operator
+        self.write_ahead_s = write_ahead_s
+        self.plans = [self._plan(p) for p in sequence.points()]  # refuses before any output
+        self._level_v = 0.0  # last volts written to the drive channel
+        self._mechanics: dict[str, float] = {}
+
+    # --- planning: everything that can be refused is refused here ---------------------
+
+    def _plan(self, point: Point) -> PointPlan:
+        cfg, limits = self.rig.config, self.rig.output.limits
+        rate_hz = cfg.daq.rate_hz
+        drive = point.drive.build()
+        spa_v = drive.samples(rate_hz, 1)
+        try:
+            require_preflight(preflight(cfg, spa_v, rate_hz, limits.max_rate_hz, limits.lsb_v))
+        except LabrigError as exc:
+            raise type(exc)(f"sequence point {point.index} {point.swept}: {exc}") from None
+        physics: dict[str, float | int] = {}
+        if self.rig.bench is not None:
+            params = physics_params(cfg.sim.preset, {**cfg.sim.physics, **point.physics})
+            physics = params.to_dict()
+            stroke_m_per_v, radius_m = params.stroke_m_per_v, params.radius_m
+        else:
+            stray = sorted(set(point.physics) - set(MECHANICAL))
+            if stray:
+                raise ConfigError(
+                    f"{self.sequence.path}: {stray[0]} can only be set on a "
+                    "simulated rig; on the bench it is a property of the motor"
+                )
+            raise ConfigError("real rigs need spa stroke and contact radius (not yet in config)")
+        hold_from_s = drive.rise_s + getattr(drive, "return_s", drive.period_s - drive.rise_s)
+        timing = CycleTiming(
+            period_s=drive.period_s,
+            rise_s=drive.rise_s,
+            hold_from_s=min(hold_from_s, drive.period_s),
+            direction=1 if drive.direction == "forward" else -1,
+            phi0_rad=stroke_m_per_v * drive.amplitude_v / radius_m,
+            sensor_radius_m=cfg.sensor.radius_m,
+            sensor_lag_s=1.0 / (2.0 * np.pi * cfg.sensor.bandwidth_hz),
+        )
+        seed = cfg.sim.seed if self.rig.bench is not None else None
+        gain = cfg.amplifier.gain_v_per_v
+        return PointPlan(point, spa_v / gain, timing, physics, seed)
+
+    # --- running -------------------------------------------------------------------------
+
+    def run(self) -> list[PointResult]:
+        """Run every point; returns their results, the last one saying why it stopped early."""
+        results: list[PointResult] = []
+        try:
+            self.rig.amplifier.enable()
+            self.rig.sensor.zero()
+            for number, plan in enumerate(self.plans, start=1):
+                if self.control.aborted:
+                    break
+                result = self._run_point(plan, number)
+                results.append(result)
+                if result.status != "complete":
+                    break
+        finally:
+            self._safe_state()
+        return results
+
+    def _safe_state(self) -> None:
+        try:
+            self.rig.output.drive_idle(self.rig.safe_slew_v_per_s)
+        finally:
+            self._level_v = 0.0
+            self.rig.amplifier.disable()
+            self._emit("status", "outputs at 0 V, amplifier disabled")
+
+    def _run_point(self, plan: PointPlan, number: int) -> PointResult:
+        analysis = MeasuredCycles(plan.timing)
+        confirmed = self._set_mechanics(plan)
+        for listener in self.listeners:
+            listener.point_started(plan, number, len(self.plans), self.rig, confirmed)
+        try:
+            self._stream(plan, analysis)
+            status = "aborted" if self.control.aborted else "complete"
+        except (LabrigError, OSError) as exc:
+            status = f"failed: {' '.join(str(exc).split())}"
+        except KeyboardInterrupt:
+            self.control.abort("interrupted (Ctrl-C)")
+            status = "aborted"
+        finally:
+            self.rig.output.stop()
+            self.rig.sensor.stop()
+        if status == "aborted" and self.control.abort_reason:
+            self._emit("status", f"run {number}: {self.control.abort_reason}")
+        result = PointResult(plan, status, analysis.summary(), confirmed)
+        for listener in self.listeners:
+            listener.point_finished(result)
+        return result
+
+    def _set_mechanics(self, plan: PointPlan) -> dict[str, float]:
+        """Simulated: set the physics. Real (or rehearsed): ask the operator for each change."""
+        wanted = {k: v for k, v in plan.point.physics.items() if k in MECHANICAL}
+        confirmed = {}
+        for name, value in wanted.items():
+            if self._mechanics.get(name) == value:
+                continue
+            if self.ask_operator is not None and (
+                self.rig.bench is None or self.rig.config.sim.ask_operator
+            ):
+                confirmed[name] = self.ask_operator(name, value)
+            self._mechanics[name] = value
+        if self.rig.bench is not None:
+            from sim_backend.physics import FrictionParams
+
+            self.rig.bench.set_physics(FrictionParams(**plan.physics))  # type: ignore[attr-defined, arg-type]
+        return confirmed
+
+    def _stream(self, plan: PointPlan, analysis: MeasuredCycles) -> None:
+        out, sensor, cfg = self.rig.output, self.rig.sensor, self.rig.config
+        rate_hz = cfg.daq.rate_hz
+        cycle = plan.drive_daq_v
+        channels = cfg.daq.drive_channels
+        out.configure(OutputSetup(channels, rate_hz, OutputMode.CONTINUOUS, regeneration=False))
+        written = 0
+
+        def write(samples: np.ndarray) -> None:
+            nonlocal written
+            block = np.repeat(samples[None, :], len(channels), axis=0)
+            out.write(block)
+            written += samples.size
+            self._level_v = float(samples[-1])
+            for listener in self.listeners:
+                listener.drive_written(block)
+
+        settle = max(1, round(self.sequence.run.settle_s * rate_hz))
+        write(np.concatenate([self._ramp_to(float(cycle[0]), rate_hz), np.full(settle, cycle[0])]))
+        ahead = max(cycle.size, round(self.write_ahead_s * rate_hz))
+        cycles_left = self.sequence.run.cycles
+        last_end_s = None
+        sensor.start()
+        out.start()
+        sensor_time_s = 0.0
+        while True:
+            while written - out.samples_generated < ahead and not self.control.aborted:
+                if cycles_left and not self.control.paused:
+                    analysis.add_cycle(written / rate_hz)
+                    write(cycle)
+                    cycles_left -= 1
+                elif cycles_left:
+                    write(np.full(ahead, cycle[-1]))  # a pause: hold where the period ended
+                    self._emit("status", "paused between cycles")
+                    time.sleep(ahead / rate_hz)  # a paused bench idles at wall-clock pace
+                else:
+                    if last_end_s is None:
+                        last_end_s = written / rate_hz + self.sequence.run.settle_s
+                    write(np.full(ahead, cycle[-1]))
+            if self.control.aborted:
+                return
+            if self.rig.amplifier.fault:
+                raise DeviceFault(f"amplifier: {self.rig.amplifier.fault}")
+            block = sensor.read(READ_TIMEOUT_S)
+            if len(block):
+                sensor_time_s = block.t0_s + len(block) * block.dt_s
+                for listener in self.listeners:
+                    listener.sensor_block(block)
+                for done in analysis.add_block(block):
+                    for listener in self.listeners:
+                        listener.cycle_analysed(done)
+            if last_end_s is not None and sensor_time_s >= last_end_s:
+                return
+
+    def _ramp_to(self, target_v: float, rate_hz: float) -> np.ndarray:
+        """From the present level to ``target_v`` at the safe slew (no step into the SPA)."""
+        steps = int(np.ceil(abs(target_v - self._level_v) * rate_hz / self.rig.safe_slew_v_per_s))
+        return np.linspace(self._level_v, target_v, steps + 1)[1:]
+
+    def _emit(self, hook: str, text: str) -> None:
+        for listener in self.listeners:
+            getattr(listener, hook)(text)

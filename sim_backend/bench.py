@@ -1,0 +1,248 @@
+"""The simulated bench: one virtual clock through DAQ → amplifier → SPA → rotor → sensor.
+
+`SimBench` owns the physics and the clock; the simulated devices (sim_backend.devices) are
+thin views on it that implement the `drivers` interfaces. Time advances only when a device
+asks for it — a sensor read (one block of `read_block_s`), waiting for a finite output to
+finish, the ramp to 0 V — so a run takes as long as the CPU needs, or, with `realtime`,
+is paced to the wall clock.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from drivers.errors import DeviceFault, LimitError
+from drivers.types import AmplifierSpec, OutputLimits, OutputMode, OutputSetup, SampleStatus
+from sim_backend.filters import OnePoleLowPass, SlewLimiter
+from sim_backend.physics import FrictionParams, Rotor
+from sim_backend.physics.spa import SpaResponse
+
+# NI PCI-6733: 8 outputs, 16 bit over a fixed ±10 V, 1 MS/s, 16,384-sample FIFO.
+NI6733_LIMITS = OutputLimits(tuple(f"ao{i}" for i in range(8)), -10.0, 10.0, 16, 1e6, 16_384)
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """A capaNCDT as the bench sees it. ``analog``: its 0–10 V output read by a 16-bit ±10 V
+    AI card; ``digital``: its 24-bit data stream."""
+
+    output: Literal["analog", "digital"]
+    rate_hz: float
+    range_m: float
+    radius_m: float  # where the sensing sheet sits on the rotor
+    noise_m: float  # RMS, white, per sample
+    bandwidth_hz: float
+
+    @property
+    def resolution_m(self) -> float:
+        if self.output == "analog":  # 10 V span over the range, AI LSB = 20 V / 2^16
+            return self.range_m / 10.0 * 20.0 / 2**16
+        return self.range_m / 0xFFFFFF
+
+
+class SimBench:
+    def __init__(
+        self,
+        params: FrictionParams,
+        amplifier: AmplifierSpec,
+        sensor: SensorModel,
+        *,
+        rate_hz: float,
+        drive_channel: str = "ao0",
+        seed: int = 0,
+        realtime: bool = False,
+        read_block_s: float = 0.01,
+    ) -> None:
+        decimation = rate_hz / sensor.rate_hz
+        if abs(decimation - round(decimation)) > 1e-9 or round(decimation) < 1:
+            raise LimitError(
+                f"simulated sensor: rate {sensor.rate_hz:g} Hz must divide the DAQ rate "
+                f"{rate_hz:g} Hz (the bench has one clock)"
+            )
+        self.rate_hz = rate_hz
+        self.amplifier_spec = amplifier
+        self.sensor_model = sensor
+        self.realtime = realtime
+        self.read_block_ticks = max(1, round(read_block_s * rate_hz))
+        self.tick = 0  # virtual time = tick / rate_hz
+        self._wall_start_s = time.monotonic()
+        self.rotor = Rotor(params, rate_hz)
+        self.spa = SpaResponse(params, rate_hz)
+        self.ao = _OutputState(NI6733_LIMITS, drive_channel)
+        self.amp = _AmplifierState(amplifier, rate_hz)
+        self.sensor = _SensorState(sensor, round(decimation), rate_hz, seed)
+        self.spa_v = 0.0  # last voltage at the SPA, for monitors
+
+    @property
+    def time_s(self) -> float:
+        return self.tick / self.rate_hz
+
+    def set_physics(self, params: FrictionParams) -> None:
+        """Change load, preload, ... between runs; the rotor keeps its angle and state."""
+        self.rotor = Rotor(params, self.rate_hz, self.rotor.state)
+        self.spa = SpaResponse(params, self.rate_hz, self.spa_v)  # the SPA rests at spa_v
+
+    def advance(self, ticks: int) -> None:
+        """Let ``ticks`` DAQ sample periods of virtual time pass through the whole chain."""
+        daq_v = self.ao.take(ticks)
+        spa_v = self.amp.output(daq_v[self.ao.drive_index])
+        angle_rad = self.rotor.advance(self.spa(spa_v)).angle_rad
+        self.sensor.observe(angle_rad, self.tick)
+        self.tick += ticks
+        self.spa_v = float(spa_v[-1]) if ticks else self.spa_v
+        if self.realtime:
+            lag_s = self._wall_start_s + self.time_s - time.monotonic()
+            if lag_s > 0:
+                time.sleep(lag_s)
+
+
+class _OutputState:
+    """The NI-6733 model: quantised samples, a queue, finite/continuous/regeneration, hold."""
+
+    def __init__(self, limits: OutputLimits, drive_channel: str) -> None:
+        self.limits = limits
+        self.drive_channel = drive_channel
+        self.setup: OutputSetup | None = None
+        self.hold_v = np.zeros(1)
+        self.queue: deque[np.ndarray] = deque()
+        self.regen_buffer: np.ndarray | None = None
+        self.regen_pos = 0
+        self.running = False
+        self.started_at_tick = -1
+        self.generated = 0
+        self.to_generate = 0  # finite tasks: samples still to output
+        self.fault: str | None = None
+
+    @property
+    def drive_index(self) -> int:
+        assert self.setup is not None
+        return self.setup.channels.index(self.drive_channel)
+
+    def quantise(self, block: np.ndarray) -> np.ndarray:
+        lsb = self.limits.lsb_v
+        codes = np.clip(np.round((block - self.limits.min_v) / lsb), 0, 2**16 - 1)
+        return codes * lsb + self.limits.min_v
+
+    def queued(self) -> int:
+        return sum(b.shape[1] for b in self.queue)
+
+    def take(self, ticks: int) -> np.ndarray:
+        """The volts on every channel for the next ``ticks`` sample periods."""
+        out = np.repeat(self.hold_v[:, None], ticks, axis=1)
+        filled = 0
+        while self.running and filled < ticks:
+            if self.regen_buffer is not None:
+                chunk = np.roll(self.regen_buffer, -self.regen_pos, axis=1)[:, : ticks - filled]
+                self.regen_pos = (self.regen_pos + chunk.shape[1]) % self.regen_buffer.shape[1]
+            elif self.queue:
+                head = self.queue.popleft()
+                chunk = head[:, : ticks - filled]
+                if chunk.shape[1] < head.shape[1]:
+                    self.queue.appendleft(head[:, chunk.shape[1] :])
+            else:
+                self._run_dry()
+                break
+            out[:, filled : filled + chunk.shape[1]] = chunk
+            filled += chunk.shape[1]
+            self.generated += chunk.shape[1]
+            self.hold_v = chunk[:, -1].copy()
+            if self.setup and self.setup.mode is OutputMode.FINITE:
+                self.to_generate -= chunk.shape[1]
+                if self.to_generate <= 0:
+                    self.running = False
+        out[:, filled:] = self.hold_v[:, None]
+        return out
+
+    def _run_dry(self) -> None:
+        self.running = False
+        if self.setup and self.setup.mode is OutputMode.CONTINUOUS:
+            self.fault = "AO underflow: the continuous task ran out of samples (not fed in time)"
+
+
+class _AmplifierState:
+    """The MX200 model: gain, output range, current-limited slew into the SPAs, bandwidth."""
+
+    def __init__(self, spec: AmplifierSpec, rate_hz: float) -> None:
+        self.spec = spec
+        self.enabled = True
+        self.fault: str | None = None
+        self.slew = SlewLimiter(spec.slew_limit_v_per_s, rate_hz)
+        self.low_pass = OnePoleLowPass(spec.bandwidth_hz, rate_hz)
+
+    def output(self, daq_v: np.ndarray) -> np.ndarray:
+        target = np.clip(
+            self.spec.gain_v_per_v * daq_v, self.spec.output_min_v, self.spec.output_max_v
+        )
+        if not self.enabled or self.fault:
+            target = np.zeros_like(target)
+        return self.low_pass(self.slew(target))
+
+
+class _SensorState:
+    """The capaNCDT model: sheet at radius r_s, bandwidth, sampling, noise, quantisation."""
+
+    def __init__(self, model: SensorModel, decimation: int, rate_hz: float, seed: int) -> None:
+        self.model = model
+        self.decimation = decimation
+        self.rng = np.random.default_rng(seed)
+        self.low_pass = OnePoleLowPass(model.bandwidth_hz, rate_hz)
+        self.armed = False
+        self.sync_on_ao = True
+        self.start_tick = -1  # tick of sample 0; -1 while waiting for the trigger
+        self.next_index = 0  # index of the next sample since the stream started
+        self.offset_m = model.range_m / 2  # the target starts mid-range; zero() moves this
+        self.last_reading_m = model.range_m / 2
+        self.blocks: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def arm(self, sync_on_ao: bool, now_tick: int) -> None:
+        self.armed, self.sync_on_ao, self.next_index, self.blocks = True, sync_on_ao, 0, []
+        self.start_tick = -1 if sync_on_ao else now_tick
+
+    def trigger(self, tick: int) -> None:
+        if self.armed and self.start_tick < 0:
+            self.start_tick = tick
+
+    def observe(self, angle_rad: np.ndarray, first_tick: int) -> None:
+        sheet_m = self.low_pass(self.model.radius_m * angle_rad)
+        if not self.armed or self.start_tick < 0:
+            if sheet_m.size:
+                self.last_reading_m = self.model.range_m / 2 + float(sheet_m[-1])
+            return
+        # sample k is taken at the end of tick start_tick + k * decimation
+        first_k = self.next_index
+        ticks_end = first_tick + angle_rad.size
+        last_k = (ticks_end - 1 - self.start_tick) // self.decimation
+        if last_k < first_k:
+            return
+        ks = np.arange(first_k, last_k + 1)
+        picks = self.start_tick + ks * self.decimation - first_tick
+        reading_m = self.model.range_m / 2 + sheet_m[picks]
+        reading_m = reading_m + self.rng.normal(0.0, self.model.noise_m, picks.size)
+        raw, measured_m = self._quantise(reading_m)
+        status = np.where(
+            (reading_m < 0) | (reading_m > self.model.range_m),
+            SampleStatus.OUT_OF_RANGE,
+            SampleStatus.VALID,
+        ).astype(np.uint8)
+        self.last_reading_m = float(measured_m[-1])
+        self.blocks.append((first_k, measured_m - self.offset_m, status, raw))
+        self.next_index = last_k + 1
+
+    def _quantise(self, reading_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        clipped = np.clip(reading_m, 0.0, self.model.range_m)
+        if self.model.output == "analog":
+            volts = clipped / self.model.range_m * 10.0
+            raw = np.round(volts / (20.0 / 2**16)).astype(np.int32)  # AI codes, ±10 V
+            return raw, raw * (20.0 / 2**16) / 10.0 * self.model.range_m
+        raw = np.round(clipped / self.model.range_m * 0xFFFFFF).astype(np.int32)
+        return raw, raw / 0xFFFFFF * self.model.range_m
+
+
+def require_no_fault(fault: str | None, device: str) -> None:
+    if fault:
+        raise DeviceFault(f"{device}: {fault}")

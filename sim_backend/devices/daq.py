@@ -1,0 +1,122 @@
+"""The simulated NI PCI-6733: the `AnalogOutput` interface on the SimBench clock."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drivers.errors import DriverError, LimitError
+from drivers.interfaces import AnalogOutput
+from drivers.limits import check_samples, check_setup
+from drivers.types import DeviceInfo, OutputLimits, OutputMode, OutputSetup
+from sim_backend.bench import SimBench, require_no_fault
+
+NAME = "simulated NI-6733"
+
+
+class SimAnalogOutput(AnalogOutput):
+    def __init__(self, bench: SimBench, device: str = "Dev1") -> None:
+        self._bench, self._device = bench, device
+        self._written = 0
+
+    @property
+    def info(self) -> DeviceInfo:
+        return DeviceInfo("analog-output", "sim", "NI PCI-6733 (simulated)", address=self._device)
+
+    @property
+    def limits(self) -> OutputLimits:
+        return self._bench.ao.limits
+
+    @property
+    def samples_generated(self) -> int:
+        return self._bench.ao.generated
+
+    def configure(self, setup: OutputSetup) -> None:
+        ao = self._bench.ao
+        require_no_fault(ao.fault, NAME)
+        check_setup(setup, ao.limits, NAME)
+        if setup.rate_hz != self._bench.rate_hz:
+            raise LimitError(
+                f"{NAME}: rate {setup.rate_hz:g} Hz; the simulated bench is clocked at "
+                f"{self._bench.rate_hz:g} Hz (daq.rate_hz)"
+            )
+        if ao.drive_channel not in setup.channels:
+            raise LimitError(f"{NAME}: the task must include the drive channel {ao.drive_channel}")
+        if ao.running:
+            raise DriverError(f"{NAME}: configure while the task runs; stop it first")
+        previous = dict(zip(ao.setup.channels, ao.hold_v, strict=True)) if ao.setup else {}
+        ao.setup = setup
+        ao.hold_v = np.array([previous.get(c, 0.0) for c in setup.channels])
+        ao.queue.clear()
+        ao.regen_buffer, ao.regen_pos, ao.generated, self._written = None, 0, 0, 0
+
+    def write(self, samples_v: np.ndarray) -> None:
+        ao = self._bench.ao
+        require_no_fault(ao.fault, NAME)
+        if ao.setup is None:
+            raise DriverError(f"{NAME}: write before configure")
+        block = ao.quantise(check_samples(samples_v, len(ao.setup.channels), ao.limits, NAME))
+        finite = ao.setup.mode is OutputMode.FINITE
+        if finite and self._written + block.shape[1] > ao.setup.samples_per_channel:
+            raise LimitError(
+                f"{NAME}: {self._written + block.shape[1]} samples written to a finite task of "
+                f"{ao.setup.samples_per_channel}"
+            )
+        if ao.setup.regeneration and ao.running:
+            raise DriverError(f"{NAME}: a regenerating task repeats its buffer; stop to rewrite")
+        ao.queue.append(block)
+        self._written += block.shape[1]
+
+    def start(self) -> None:
+        ao = self._bench.ao
+        require_no_fault(ao.fault, NAME)
+        if ao.setup is None or not ao.queue:
+            raise DriverError(f"{NAME}: start with nothing written")
+        if ao.setup.regeneration:
+            ao.regen_buffer = np.concatenate(list(ao.queue), axis=1)
+            ao.queue.clear()
+        ao.to_generate = ao.setup.samples_per_channel
+        ao.running, ao.started_at_tick, ao.generated = True, self._bench.tick, 0
+        self._bench.sensor.trigger(self._bench.tick)
+
+    def wait_until_done(self, timeout_s: float) -> None:
+        ao = self._bench.ao
+        if ao.setup is None or ao.setup.mode is not OutputMode.FINITE:
+            raise DriverError(f"{NAME}: only a finite task finishes; stop a continuous one")
+        budget = round(timeout_s * self._bench.rate_hz)
+        while ao.running and budget > 0:
+            step = min(budget, self._bench.read_block_ticks, max(ao.to_generate, 1))
+            self._bench.advance(step)
+            budget -= step
+        require_no_fault(ao.fault, NAME)
+        if ao.running:
+            raise DriverError(f"{NAME}: not done after {timeout_s:g} s ({ao.to_generate} left)")
+
+    def stop(self) -> None:
+        ao = self._bench.ao
+        ao.running = False
+        ao.queue.clear()
+        ao.regen_buffer = None
+
+    def drive_idle(self, max_slew_v_per_s: float) -> None:
+        """Ramp every channel to 0 V through the bench, so the physics sees the ramp too."""
+        ao = self._bench.ao
+        self.stop()
+        ao.fault = None  # a faulted task is cleared by stopping it, as on the card
+        steps = int(
+            np.ceil(np.max(np.abs(ao.hold_v), initial=0.0) * self._bench.rate_hz / max_slew_v_per_s)
+        )
+        if steps == 0:
+            return
+        ramp = ao.hold_v[:, None] * np.linspace(1.0, 0.0, steps + 1)[None, 1:]
+        ao.queue.append(ao.quantise(ramp))
+        ao.running, ao.to_generate = True, steps
+        saved_setup = ao.setup
+        assert saved_setup is not None
+        ao.setup = OutputSetup(saved_setup.channels, saved_setup.rate_hz, OutputMode.FINITE, steps)
+        while ao.running:
+            self._bench.advance(min(steps, self._bench.read_block_ticks))
+        ao.setup = saved_setup
+
+    def close(self) -> None:
+        if self._bench.ao.setup is not None:
+            self.drive_idle(max_slew_v_per_s=1e5)
