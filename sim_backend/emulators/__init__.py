@@ -1,25 +1,7 @@
 """Protocol emulators: the simulated bench behind the real wire protocols.
 
-`serve` starts an NI gRPC Device Server subset that the unmodified nidaqmx client talks to;
-see docs/ni-grpc-emulator.md.
+Each emulator is its own module and imports nothing of the others, so using one does not pay
+for another's dependencies. The NI gRPC Device Server subset: `ni_grpc.serve` (see
+docs/ni-grpc-emulator.md), its DAQmx model in `ni_model`, the sink and source interfaces
+in `ni_sink`, DAQmx status codes in `ni_status`.
 """
-
-from sim_backend.emulators.ni_grpc import Call, RunningServer, serve
-from sim_backend.emulators.ni_model import PCI_6251, PCI_6733, CardSpec
-from sim_backend.emulators.ni_sink import AiSource, AoBlock, AoSink, RecordingSink, SilentSource
-from sim_backend.emulators.ni_status import DaqmxStatus
-
-__all__ = [
-    "PCI_6251",
-    "PCI_6733",
-    "AiSource",
-    "AoBlock",
-    "AoSink",
-    "Call",
-    "CardSpec",
-    "DaqmxStatus",
-    "RecordingSink",
-    "RunningServer",
-    "SilentSource",
-    "serve",
-]

@@ -235,26 +235,17 @@ class _Service:
 
     def GetDeviceAttributeString(self, request: Any, note: dict[str, Any]) -> Any:
         note["channel"] = request.device_name
-        card = self.system._card(request.device_name)
-        name = self.system.device_name(request.device_name)
-        values = {
-            0x0631: card.product_type,
-            0x231E: ", ".join(f"{name}/ao{i}" for i in range(card.ao_channels)),
-            0x231D: ", ".join(f"{name}/ai{i}" for i in range(card.ai_channels)),
-        }
-        if note["attribute"] not in values:
+        card = self.system.card(request.device_name)
+        if note["attribute"] != 0x0631:  # DAQmx_Dev_ProductType
             raise self._no_attribute("GetDeviceAttributeString", note["attribute"])
-        return self.pb.GetDeviceAttributeStringResponse(value=values[note["attribute"]])
+        return self.pb.GetDeviceAttributeStringResponse(value=card.product_type)
 
     def GetDeviceAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
         note["channel"] = request.device_name
-        card = self.system._card(request.device_name)
+        card = self.system.card(request.device_name)
         if note["attribute"] != 0x0632:  # DAQmx_Dev_SerialNum
             raise self._no_attribute("GetDeviceAttributeUInt32", note["attribute"])
         return self.pb.GetDeviceAttributeUInt32Response(value=card.serial)
-
-    def GetErrorString(self, request: Any, note: dict[str, Any]) -> Any:
-        return self.pb.GetErrorStringResponse(error_string=st.describe(request.error_code))
 
     # ---- task life cycle ------------------------------------------------------------------
     def CreateTask(self, request: Any, note: dict[str, Any]) -> Any:
@@ -274,26 +265,12 @@ class _Service:
     def WaitUntilTaskDone(self, request: Any, note: dict[str, Any]) -> None:
         self.system.wait_until_done(request.task.name, request.time_to_wait)
 
-    def IsTaskDone(self, request: Any, note: dict[str, Any]) -> Any:
-        done = self.system.is_done(request.task.name)
-        return self.pb.IsTaskDoneResponse(is_task_done=done)
-
     def GetTaskAttributeString(self, request: Any, note: dict[str, Any]) -> Any:
         task = self.system.task(request.task.name)
-        values = {
-            0x1276: task.name,
-            0x1273: ", ".join(task.physical),
-            0x230E: task.device,
-        }
+        values = {0x1276: task.name, 0x1273: ", ".join(task.physical)}  # Task_Name, _Channels
         if note["attribute"] not in values:
             raise self._no_attribute("GetTaskAttributeString", note["attribute"], task.name)
         return self.pb.GetTaskAttributeStringResponse(value=values[note["attribute"]])
-
-    def GetTaskAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
-        task = self.system.task(request.task.name)
-        if note["attribute"] != 0x2181:  # DAQmx_Task_NumChans
-            raise self._no_attribute("GetTaskAttributeUInt32", note["attribute"], task.name)
-        return self.pb.GetTaskAttributeUInt32Response(value=len(task.channels))
 
     # ---- channels -------------------------------------------------------------------------
     def CreateAOVoltageChan(self, request: Any, note: dict[str, Any]) -> None:
@@ -332,13 +309,6 @@ class _Service:
             raise self._no_attribute("SetChanAttributeBool", note["attribute"], request.task.name)
         self.system.set_onboard_only(request.task.name, request.channel, request.value)
 
-    def GetChanAttributeBool(self, request: Any, note: dict[str, Any]) -> Any:
-        note["channel"] = request.channel
-        chans = self.system.channels(request.task.name, request.channel)
-        if note["attribute"] != 0x183A:
-            raise self._no_attribute("GetChanAttributeBool", note["attribute"], request.task.name)
-        return self.pb.GetChanAttributeBoolResponse(value=all(c.onboard_only for c in chans))
-
     # ---- timing, buffer, regeneration, triggers ------------------------------------------
     def CfgSampClkTiming(self, request: Any, note: dict[str, Any]) -> None:
         mode = _SAMPLE_MODES.get(_enum(request, "sample_mode"), "hw-timed single point")
@@ -368,13 +338,6 @@ class _Service:
         note.update(regeneration=value == _ALLOW_REGENERATION, value=value)
         self.system.set_regeneration(request.task.name, value == _ALLOW_REGENERATION)
 
-    def GetWriteAttributeInt32(self, request: Any, note: dict[str, Any]) -> Any:
-        task = self.system.task(request.task.name)
-        if note["attribute"] != 0x1453:  # DAQmx_Write_RegenMode
-            raise self._no_attribute("GetWriteAttributeInt32", note["attribute"], task.name)
-        value = _ALLOW_REGENERATION if task.regeneration else _DONT_ALLOW_REGENERATION
-        return self.pb.GetWriteAttributeInt32Response(value_raw=value)
-
     def GetWriteAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
         task = self.system.task(request.task.name)
         if note["attribute"] != 0x217E:  # DAQmx_Write_NumChans: the stream writers check it
@@ -383,10 +346,9 @@ class _Service:
 
     def GetWriteAttributeUInt64(self, request: Any, note: dict[str, Any]) -> Any:
         task = self.system.task(request.task.name)
-        values = {0x192B: task.generated, 0x1458: task.written}  # TotalSampPerChan{Generated,..}
-        if note["attribute"] not in values:
+        if note["attribute"] != 0x192B:  # DAQmx_Write_TotalSampPerChanGenerated
             raise self._no_attribute("GetWriteAttributeUInt64", note["attribute"], task.name)
-        return self.pb.GetWriteAttributeUInt64Response(value=values[note["attribute"]])
+        return self.pb.GetWriteAttributeUInt64Response(value=task.generated)
 
     def SetBufferAttributeUInt32(self, request: Any, note: dict[str, Any]) -> None:
         note.update(samples_per_channel=request.value, value=request.value)
@@ -396,20 +358,9 @@ class _Service:
             )
         self.system.set_buffer_samples(request.task.name, request.value)
 
-    def GetBufferAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
-        task = self.system.task(request.task.name)
-        card = self.system._card(task.device)
-        values = {0x186D: task.buffer_samples, 0x230B: card.ao_fifo_samples}
-        if note["attribute"] not in values:
-            raise self._no_attribute("GetBufferAttributeUInt32", note["attribute"], task.name)
-        return self.pb.GetBufferAttributeUInt32Response(value=values[note["attribute"]])
-
     def CfgDigEdgeStartTrig(self, request: Any, note: dict[str, Any]) -> None:
         note["terminal"] = request.trigger_source
         self.system.set_start_trigger(request.task.name, request.trigger_source)
-
-    def DisableStartTrig(self, request: Any, note: dict[str, Any]) -> None:
-        self.system.set_start_trigger(request.task.name, "")
 
     def SetExportedSignalAttributeString(self, request: Any, note: dict[str, Any]) -> None:
         note["terminal"] = request.value
@@ -419,14 +370,6 @@ class _Service:
                 "SetExportedSignalAttributeString", note["attribute"], request.task.name
             )
         self.system.export_signal(request.task.name, signal, request.value)
-
-    def ResetExportedSignalAttribute(self, request: Any, note: dict[str, Any]) -> None:
-        signal = _EXPORTED.get(note["attribute"])
-        if signal is None:
-            raise self._no_attribute(
-                "ResetExportedSignalAttribute", note["attribute"], request.task.name
-            )
-        self.system.export_signal(request.task.name, signal, "")
 
     # ---- data -----------------------------------------------------------------------------
     def WriteAnalogF64(self, request: Any, note: dict[str, Any]) -> Any:

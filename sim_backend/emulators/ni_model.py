@@ -73,7 +73,6 @@ class Task:
     state: str = IDLE
     buffer: list[np.ndarray] = field(default_factory=list)  # (channels, n) blocks
     rewind: bool = False  # the next write starts the buffer afresh
-    written: int = 0  # samples per channel written since created
     generated: int = 0  # samples per channel output (AO) or acquired (AI) since start
     fault: DaqmxStatus | None = None
 
@@ -137,7 +136,7 @@ class NiSystem:
         self, task: Task, kind: str, part: str, min_v: float, max_v: float
     ) -> list[Channel]:
         device, line, indices = _expand(part)
-        card = self._card(device, task.name)
+        card = self.card(device, task.name)
         count = card.ao_channels if kind == "ao" else card.ai_channels
         if not line.lower().startswith(kind) or indices is None or max(indices) >= count:
             raise DaqmxStatus(
@@ -164,16 +163,12 @@ class NiSystem:
                 )
         return [Channel(f"{device}/{kind}{i}", device, kind, min_v, max_v) for i in indices]
 
-    def _card(self, device: str, task_name: str = "") -> CardSpec:
+    def card(self, device: str, task_name: str = "") -> CardSpec:
+        """The card called ``device`` (names are case-insensitive), or DAQmx's -200220."""
         for name, card in self.cards.items():
             if name.lower() == device.lower():
                 return card
         raise DaqmxStatus(st.INVALID_DEVICE_ID, task_name, device_specified=device)
-
-    def device_name(self, device: str) -> str:
-        """The card's name as configured, whatever the case it was asked in."""
-        self._card(device)
-        return next(n for n in self.cards if n.lower() == device.lower())
 
     # ---- configuration ------------------------------------------------------------------
     def cfg_timing(
@@ -184,7 +179,7 @@ class NiSystem:
             self._idle_or_raise(task)
             if not task.channels:
                 raise DaqmxStatus(st.CAN_NOT_PERFORM_OP_WHEN_NO_CHANS_IN_TASK, name)
-            card = self._card(task.device)
+            card = self.card(task.device)
             max_rate_hz = card.ao_max_rate_hz if task.kind == "ao" else card.ai_max_rate_hz
             min_rate_hz = card.timebase_hz / 2**24
             if not min_rate_hz <= rate_hz <= max_rate_hz:
@@ -263,7 +258,7 @@ class NiSystem:
         match = _TERMINAL.fullmatch(terminal)
         ok = match is not None and match[1].lower() in (d.lower() for d in self.cards)
         if ok and match is not None:
-            card, line = self._card(match[1]), match[2].lower()
+            card, line = self.card(match[1]), match[2].lower()
             if line.startswith("pfi"):
                 ok = int(line[3:]) < card.pfi_lines
             elif line.startswith("rtsi"):
@@ -307,7 +302,6 @@ class NiSystem:
                         maximum_value=f"{chan.max_v:g}",
                     )
             block = np.array(samples_v, dtype=np.float64)
-            task.written += block.shape[1]
             if task.state == RUNNING:
                 self._write_running(task, block)
             else:
@@ -364,7 +358,7 @@ class NiSystem:
         queued = sum(b.shape[1] for b in task.buffer)  # a regenerated buffer is kept
         if queued == 0:
             raise DaqmxStatus(st.OUTPUT_BUFFER_EMPTY, task.name)
-        fifo = self._card(task.device).ao_fifo_samples
+        fifo = self.card(task.device).ao_fifo_samples
         if any(c.onboard_only for c in task.channels) and queued * len(task.channels) > fifo:
             raise DaqmxStatus(
                 st.ONBOARD_MEM_TOO_SMALL,
@@ -433,6 +427,8 @@ class NiSystem:
             if task.state == RUNNING and task.sample_mode == CONTINUOUS:
                 # Virtual time: a continuous task never finishes, so waiting for it is pointless.
                 raise DaqmxStatus(st.WAIT_UNTIL_DONE_DOES_NOT_INDICATE_DONE, name)
+            if task.state == RUNNING and task.kind == "ai":
+                return  # virtual time: a finite acquisition is complete once it started
             finished = self._lock.wait_for(
                 lambda: task.state not in (ARMED, RUNNING) or task.fault is not None,
                 None if timeout_s < 0 else timeout_s,
@@ -441,13 +437,6 @@ class NiSystem:
                 raise task.fault
             if not finished:
                 raise DaqmxStatus(st.WAIT_UNTIL_DONE_DOES_NOT_INDICATE_DONE, name)
-
-    def is_done(self, name: str) -> bool:
-        with self._lock:
-            task = self.task(name)
-            if task.fault is not None:
-                raise task.fault
-            return task.state not in (ARMED, RUNNING)
 
     def stop(self, name: str) -> None:
         """Stop the task; a fault it met while running is reported (once) here."""

@@ -88,8 +88,3 @@ class DaqmxStatus(Exception):
 def _label(key: str) -> str:
     """``physical_channel_name`` → ``Physical Channel Name``, as DAQmx labels its details."""
     return " ".join(word.capitalize() for word in key.split("_"))
-
-
-def describe(code: int) -> str:
-    """The static message for ``code`` (what DAQmxGetErrorString returns), or "" if unknown."""
-    return DESCRIPTIONS.get(code, "")

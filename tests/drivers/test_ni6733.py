@@ -22,7 +22,8 @@ from drivers import (
     OutputSetup,
 )
 from drivers.ni6733 import NOT_FOUND, NI6733Output
-from sim_backend.emulators import RecordingSink, RunningServer, serve
+from sim_backend.emulators.ni_grpc import RunningServer, serve
+from sim_backend.emulators.ni_sink import RecordingSink
 
 RATE_HZ = 100_000.0
 

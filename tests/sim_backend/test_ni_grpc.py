@@ -15,7 +15,8 @@ from nidaqmx.errors import DaqError, RpcError
 from nidaqmx.stream_readers import AnalogMultiChannelReader
 from nidaqmx.stream_writers import AnalogMultiChannelWriter
 
-from sim_backend.emulators import RecordingSink, RunningServer, serve
+from sim_backend.emulators.ni_grpc import RunningServer, serve
+from sim_backend.emulators.ni_sink import RecordingSink
 
 
 class RampSource:
