@@ -85,12 +85,13 @@ class NI6733Output(AnalogOutput):
         self._grpc_target = grpc_target
         self._export_start_trigger = export_start_trigger
         self._idle_slew_v_per_s = idle_slew_v_per_s
+        self._grpc_channel: Any = None
         self._grpc_options: Any = None
         if grpc_target:
             import grpc
 
-            channel = grpc.insecure_channel(grpc_target)
-            self._grpc_options = nidaqmx.GrpcSessionOptions(channel, "")
+            self._grpc_channel = grpc.insecure_channel(grpc_target)
+            self._grpc_options = nidaqmx.GrpcSessionOptions(self._grpc_channel, "")
         self._task: Any = None
         self._setup: OutputSetup | None = None
         self._pending: list[np.ndarray] = []  # a regenerating task's period, until start
@@ -98,7 +99,12 @@ class NI6733Output(AnalogOutput):
         self._held_v = dict.fromkeys(LIMITS.channels, 0.0)
         self._fault_reported = False  # a DeviceFault of the running task was raised
         self._closed = False
-        self._info = self._read_info()
+        try:
+            self._info = self._read_info()
+        except BaseException:
+            if self._grpc_channel is not None:
+                self._grpc_channel.close()
+            raise
 
     # ---- identity and limits ------------------------------------------------------------
     def _read_info(self) -> DeviceInfo:
@@ -131,6 +137,7 @@ class NI6733Output(AnalogOutput):
                 f"{self._where(setup.channels)}: a finite output needs samples_per_channel "
                 f">= 2, got {setup.samples_per_channel}"
             )
+        self.stop()  # so what the channels hold is read off a stopped task
         self._release_task()
         self._setup = setup
         try:
@@ -287,6 +294,7 @@ class NI6733Output(AnalogOutput):
 
     def _ramp_to_zero(self, held_v: dict[str, float], max_slew_v_per_s: float) -> None:
         from nidaqmx.constants import AcquisitionType
+        from nidaqmx.stream_writers import AnalogMultiChannelWriter
 
         channels = tuple(held_v)
         start_v = np.array([held_v[c] for c in channels])
@@ -305,8 +313,6 @@ class NI6733Output(AnalogOutput):
                 task.timing.cfg_samp_clk_timing(
                     rate_hz, sample_mode=AcquisitionType.FINITE, samps_per_chan=n
                 )
-                from nidaqmx.stream_writers import AnalogMultiChannelWriter
-
                 AnalogMultiChannelWriter(task.out_stream, auto_start=False).write_many_sample(
                     np.ascontiguousarray(ramp_v)
                 )
@@ -324,6 +330,8 @@ class NI6733Output(AnalogOutput):
             self.drive_idle(self._idle_slew_v_per_s)
         finally:
             self._release_task()
+            if self._grpc_channel is not None:
+                self._grpc_channel.close()
             self._closed = True
 
     # ---- helpers --------------------------------------------------------------------------
