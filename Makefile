@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/labrig config check configs/sim.toml
+	$(BIN)/labrig run configs/sequences/demo.toml
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -17,8 +17,9 @@ from scipy.integrate import solve_ivp
 from sim_backend.physics import FrictionParams
 
 
-def simulate_angle_rad(params: FrictionParams, spa_displacement_m: np.ndarray,
-                       rate_hz: float) -> np.ndarray:
+def simulate_angle_rad(
+    params: FrictionParams, spa_displacement_m: np.ndarray, rate_hz: float
+) -> np.ndarray:
     """Rotor angle [rad] at the end of each sample interval, starting stuck at rest."""
     dt = 1.0 / rate_hz
     r = params.radius_m
@@ -45,7 +46,7 @@ def simulate_angle_rad(params: FrictionParams, spa_displacement_m: np.ndarray,
         if stuck:
             breaks = np.flatnonzero(np.abs(a_int[j:] + eps_l) > eps_s)
             k = j + int(breaks[0]) if breaks.size else n
-            angle[j:k] = offset + s_knot[j + 1:k + 1]
+            angle[j:k] = offset + s_knot[j + 1 : k + 1]
             if k == n:
                 break
             t, theta, omega = k * dt, offset + s_knot[k], v_knot[k]
@@ -63,9 +64,17 @@ def simulate_angle_rad(params: FrictionParams, spa_displacement_m: np.ndarray,
         relative_velocity.terminal = True  # type: ignore[attr-defined]
         relative_velocity.direction = -d  # type: ignore[attr-defined]
         knots_s = np.arange(j + 1, n + 1) * dt
-        sol = solve_ivp(rhs, (t, n * dt), [theta, omega], t_eval=knots_s,
-                        events=relative_velocity, max_step=dt, rtol=1e-10, atol=1e-15)
-        angle[j:j + sol.t.size] = sol.y[0]
+        sol = solve_ivp(
+            rhs,
+            (t, n * dt),
+            [theta, omega],
+            t_eval=knots_s,
+            events=relative_velocity,
+            max_step=dt,
+            rtol=1e-10,
+            atol=1e-15,
+        )
+        angle[j : j + sol.t.size] = sol.y[0]
         if sol.status != 1:  # reached the end of the drive still slipping
             break
         t = float(sol.t_events[0][0])

@@ -25,14 +25,14 @@ import dataclasses
 import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from drivers.errors import ConfigError
 from labrig.config import read_toml
 from labrig.config.validate import build, limits
-from labrig.waveforms import PowerDrive, SawtoothDrive
+from labrig.waveforms import Direction, PowerDrive, SawtoothDrive
 
 Value = float | str
 MECHANICAL = ("load_kg", "preload_n")  # set by hand on the real bench
@@ -54,13 +54,12 @@ class DriveSpec:
     direction: str = _opt("forward", choices=("forward", "backward"))
 
     def build(self) -> PowerDrive | SawtoothDrive:
+        direction = cast(Direction, self.direction)  # validated against the choices above
         if self.waveform == "sawtooth":
-            return SawtoothDrive(
-                self.amplitude_v, self.frequency_hz, self.rise_fraction, self.direction
-            )  # type: ignore[arg-type]
+            return SawtoothDrive(self.amplitude_v, self.frequency_hz, self.rise_fraction, direction)
         return PowerDrive(
-            self.amplitude_v, self.frequency_hz, self.n, self.rise_s, self.return_s, self.direction
-        )  # type: ignore[arg-type]
+            self.amplitude_v, self.frequency_hz, self.n, self.rise_s, self.return_s, direction
+        )
 
 
 @dataclass(frozen=True)

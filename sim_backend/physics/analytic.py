@@ -42,15 +42,16 @@ def omega1_rad_s(params: FrictionParams, amplitude_v: float, rise_s: float, n: f
     return phi0_rad(params, amplitude_v) * n / rise_s
 
 
-def peak_accel_rad_s2(params: FrictionParams, amplitude_v: float, rise_s: float,
-                      n: float) -> float:
+def peak_accel_rad_s2(params: FrictionParams, amplitude_v: float, rise_s: float, n: float) -> float:
     """Largest SPA angular acceleration in the rise, ε_max = φ0·n(n−1)/T1², reached at T1
     [rad/s²]. Only defined for n ≥ 2: for n < 2 the acceleration is largest (unbounded for
     n ≠ 1) at t = 0."""
     _require_n(n)
     if n < 2:
-        raise ConfigError(f"n={n} is not allowed for peak_accel_rad_s2: it needs n >= 2 (for "
-                          f"n < 2 the acceleration peaks at t = 0)")
+        raise ConfigError(
+            f"n={n} is not allowed for peak_accel_rad_s2: it needs n >= 2 (for "
+            f"n < 2 the acceleration peaks at t = 0)"
+        )
     return phi0_rad(params, amplitude_v) * n * (n - 1) / rise_s**2
 
 
@@ -66,8 +67,9 @@ def shoot_time_s(params: FrictionParams, amplitude_v: float, rise_s: float, n: f
     return omega1_rad_s(params, amplitude_v, rise_s, n) / params.shoot_decel_rad_s2
 
 
-def slip_onset_s(params: FrictionParams, amplitude_v: float, rise_s: float,
-                 n: float) -> float | None:
+def slip_onset_s(
+    params: FrictionParams, amplitude_v: float, rise_s: float, n: float
+) -> float | None:
     """Time T4 in the rise at which the rotor starts to slip [s], or None if it sticks.
 
     n > 2: T4 = T1·[ε_c·T1²/(φ0·n(n−1))]^(1/(n−2)) when ε_max > ε_c. n = 2 (constant
@@ -89,8 +91,9 @@ def slip_onset_s(params: FrictionParams, amplitude_v: float, rise_s: float,
     return rise_s * ratio ** (1.0 / (n - 2))
 
 
-def predicted_mode(params: FrictionParams, amplitude_v: float, rise_s: float, return_s: float,
-                   n: float) -> Mode:
+def predicted_mode(
+    params: FrictionParams, amplitude_v: float, rise_s: float, return_s: float, n: float
+) -> Mode:
     """The motion mode the analytic model predicts for one period."""
     if slip_onset_s(params, amplitude_v, rise_s, n) is not None:
         return Mode.STICK_SLIP_SHOOT
@@ -99,22 +102,28 @@ def predicted_mode(params: FrictionParams, amplitude_v: float, rise_s: float, re
     return Mode.STICK_SHOOT_LOSS
 
 
-def stick_shoot_overshoot_rad(params: FrictionParams, amplitude_v: float, rise_s: float,
-                              n: float) -> float:
+def stick_shoot_overshoot_rad(
+    params: FrictionParams, amplitude_v: float, rise_s: float, n: float
+) -> float:
     """Overshoot a = ω1²/(2·ε_d) after the rise in stick-shoot mode [rad]."""
     omega1 = omega1_rad_s(params, amplitude_v, rise_s, n)
     return omega1**2 / (2.0 * params.shoot_decel_rad_s2)
 
 
-def stick_shoot_step_rad(params: FrictionParams, amplitude_v: float, rise_s: float,
-                         n: float) -> float:
+def stick_shoot_step_rad(
+    params: FrictionParams, amplitude_v: float, rise_s: float, n: float
+) -> float:
     """Step φ = φ0 + ω1²/(2·ε_d) per period in stick-shoot mode (no step loss) [rad]."""
-    return phi0_rad(params, amplitude_v) + stick_shoot_overshoot_rad(params, amplitude_v,
-                                                                     rise_s, n)
+    return phi0_rad(params, amplitude_v) + stick_shoot_overshoot_rad(params, amplitude_v, rise_s, n)
 
 
-def step_without_loss_rad(params: FrictionParams, amplitude_v: float, rise_s: float, n: float,
-                          rate_hz: float | None = None) -> float:
+def step_without_loss_rad(
+    params: FrictionParams,
+    amplitude_v: float,
+    rise_s: float,
+    n: float,
+    rate_hz: float | None = None,
+) -> float:
     """Step per period when the return causes no step loss, in either mode [rad].
 
     The rotor follows the SPA until T4 (or the end of the rise), slips forward at
@@ -128,8 +137,9 @@ def step_without_loss_rad(params: FrictionParams, amplitude_v: float, rise_s: fl
     """
     _require_n(n)
     if n < 2 and n != 1:
-        raise ConfigError(f"n={n} is not allowed for step_without_loss_rad: it needs n = 1 or "
-                          f"n >= 2")
+        raise ConfigError(
+            f"n={n} is not allowed for step_without_loss_rad: it needs n = 1 or n >= 2"
+        )
     phi0 = phi0_rad(params, amplitude_v)
     end_s = rise_s if rate_hz is None else rise_s - 0.5 / rate_hz
     onset_s = slip_onset_s(params, amplitude_v, rise_s, n)
@@ -137,11 +147,11 @@ def step_without_loss_rad(params: FrictionParams, amplitude_v: float, rise_s: fl
         angle_rad = phi0 * (end_s / rise_s) ** n
         velocity_rad_s = phi0 * n * end_s ** (n - 1) / rise_s**n
     else:
-        slip_accel = ((params.kinetic_torque_n_m - params.load_torque_n_m)
-                      / params.inertia_eff_kg_m2)
+        slip_accel = (params.kinetic_torque_n_m - params.load_torque_n_m) / params.inertia_eff_kg_m2
         slip_s = end_s - onset_s
         onset_velocity = phi0 * n * onset_s ** (n - 1) / rise_s**n
-        angle_rad = (phi0 * (onset_s / rise_s) ** n + onset_velocity * slip_s
-                     + 0.5 * slip_accel * slip_s**2)
+        angle_rad = (
+            phi0 * (onset_s / rise_s) ** n + onset_velocity * slip_s + 0.5 * slip_accel * slip_s**2
+        )
         velocity_rad_s = onset_velocity + slip_accel * slip_s
     return angle_rad + velocity_rad_s**2 / (2.0 * params.shoot_decel_rad_s2)

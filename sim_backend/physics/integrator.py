@@ -69,8 +69,10 @@ class RotorState:
 
     def __post_init__(self) -> None:
         if self.slip_direction not in (-1, 0, 1):
-            raise ConfigError(f"slip_direction={self.slip_direction!r} is not allowed: "
-                              f"it must be -1, 0 (stuck) or +1")
+            raise ConfigError(
+                f"slip_direction={self.slip_direction!r} is not allowed: "
+                f"it must be -1, 0 (stuck) or +1"
+            )
 
     @property
     def stuck(self) -> bool:
@@ -94,10 +96,21 @@ class Trajectory:
     stick_s: np.ndarray | None = None
 
 
-def _advance_kernel(x: Any, dt: float, inv_r: float, eps_load: float, eps_static: float,
-                    eps_kinetic: float, state: Any, angle_out: Any, vel_out: Any,
-                    stuck_out: Any, record: bool, slip_t: Any, stick_t: Any
-                    ) -> tuple[int, int, int]:
+def _advance_kernel(
+    x: Any,
+    dt: float,
+    inv_r: float,
+    eps_load: float,
+    eps_static: float,
+    eps_kinetic: float,
+    state: Any,
+    angle_out: Any,
+    vel_out: Any,
+    stuck_out: Any,
+    record: bool,
+    slip_t: Any,
+    stick_t: Any,
+) -> tuple[int, int, int]:
     """Advance the rotor over the samples `x` [m]; accelerations are in rad/s² of the rotor.
 
     eps_load = M_L/I_eff, eps_static = M_s/I_eff, eps_kinetic = M_k/I_eff. `state` is
@@ -198,11 +211,11 @@ class Rotor:
     by block; the trajectory does not depend on how the samples are split into blocks.
     """
 
-    def __init__(self, params: FrictionParams, rate_hz: float,
-                 state: RotorState | None = None) -> None:
+    def __init__(
+        self, params: FrictionParams, rate_hz: float, state: RotorState | None = None
+    ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
-            raise ConfigError(f"rate_hz={rate_hz!r} is not allowed: it must be a finite "
-                              f"number > 0")
+            raise ConfigError(f"rate_hz={rate_hz!r} is not allowed: it must be a finite number > 0")
         self._params = params
         self._rate_hz = float(rate_hz)
         self._state = state if state is not None else RotorState()
@@ -239,8 +252,15 @@ class Rotor:
             raise ConfigError(f"spa_displacement_m must be a 1-D array, got shape {x.shape}")
         n = x.shape[0]
         s = self._state
-        state = np.array([s.angle_rad, s.velocity_rad_s, float(s.slip_direction),
-                          s.drive_prev_m, s.drive_prev2_m])
+        state = np.array(
+            [
+                s.angle_rad,
+                s.velocity_rad_s,
+                float(s.slip_direction),
+                s.drive_prev_m,
+                s.drive_prev2_m,
+            ]
+        )
         angle = np.empty(n)
         velocity = np.empty(n)
         stuck = np.empty(n, dtype=np.bool_)
@@ -248,16 +268,29 @@ class Rotor:
         slip_t = np.empty(capacity)
         stick_t = np.empty(capacity)
         n_slip, n_stick, bad = self._kernel(
-            x, 1.0 / self._rate_hz, 1.0 / self._params.radius_m, self._eps_load,
-            self._eps_static, self._eps_kinetic, state, angle, velocity, stuck, events,
-            slip_t, stick_t)
+            x,
+            1.0 / self._rate_hz,
+            1.0 / self._params.radius_m,
+            self._eps_load,
+            self._eps_static,
+            self._eps_kinetic,
+            state,
+            angle,
+            velocity,
+            stuck,
+            events,
+            slip_t,
+            stick_t,
+        )
         if bad >= 0:
-            raise ConfigError(f"spa_displacement_m[{bad}]={float(x[bad])!r} is not a finite "
-                              f"number")
-        self._state = RotorState(angle_rad=float(state[0]), velocity_rad_s=float(state[1]),
-                                 slip_direction=int(state[2]), drive_prev_m=float(state[3]),
-                                 drive_prev2_m=float(state[4]))
+            raise ConfigError(f"spa_displacement_m[{bad}]={float(x[bad])!r} is not a finite number")
+        self._state = RotorState(
+            angle_rad=float(state[0]),
+            velocity_rad_s=float(state[1]),
+            slip_direction=int(state[2]),
+            drive_prev_m=float(state[3]),
+            drive_prev2_m=float(state[4]),
+        )
         if not events:
             return Trajectory(angle, velocity, stuck)
-        return Trajectory(angle, velocity, stuck, slip_t[:n_slip].copy(),
-                          stick_t[:n_stick].copy())
+        return Trajectory(angle, velocity, stuck, slip_t[:n_slip].copy(), stick_t[:n_stick].copy())

@@ -127,35 +127,52 @@ class FrictionParams:
     # --- validation ---------------------------------------------------------------------
 
     def _validate(self) -> None:
-        positive = ("radius_m", "inertia_kg_m2", "preload_n", "stroke_m", "stroke_ref_v",
-                    "load_arm_m", "gravity_m_s2")
+        positive = (
+            "radius_m",
+            "inertia_kg_m2",
+            "preload_n",
+            "stroke_m",
+            "stroke_ref_v",
+            "load_arm_m",
+            "gravity_m_s2",
+        )
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"{name}={value!r} is not allowed: it must be a finite "
-                                  f"number > 0")
-        if isinstance(self.contacts, bool) or not (isinstance(self.contacts, int)
-                                                   and self.contacts >= 1):
-            raise ConfigError(f"contacts={self.contacts!r} is not allowed: it must be an "
-                              f"integer >= 1")
+                raise ConfigError(
+                    f"{name}={value!r} is not allowed: it must be a finite number > 0"
+                )
+        if isinstance(self.contacts, bool) or not (
+            isinstance(self.contacts, int) and self.contacts >= 1
+        ):
+            raise ConfigError(
+                f"contacts={self.contacts!r} is not allowed: it must be an integer >= 1"
+            )
         for name in ("static_friction", "kinetic_friction"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"{name}={value!r} is not allowed: it must be a finite "
-                                  f"number > 0")
+                raise ConfigError(
+                    f"{name}={value!r} is not allowed: it must be a finite number > 0"
+                )
         if self.kinetic_friction > self.static_friction:
             raise ConfigError(
                 f"kinetic_friction={self.kinetic_friction} exceeds static_friction="
-                f"{self.static_friction}: the kinetic coefficient must be <= the static one")
-        if not (isinstance(self.load_kg, int | float) and math.isfinite(self.load_kg)
-                and self.load_kg >= 0):
-            raise ConfigError(f"load_kg={self.load_kg!r} is not allowed: it must be a finite "
-                              f"number >= 0")
+                f"{self.static_friction}: the kinetic coefficient must be <= the static one"
+            )
+        if not (
+            isinstance(self.load_kg, int | float)
+            and math.isfinite(self.load_kg)
+            and self.load_kg >= 0
+        ):
+            raise ConfigError(
+                f"load_kg={self.load_kg!r} is not allowed: it must be a finite number >= 0"
+            )
         for name in ("spa_resonance_hz", "spa_damping_ratio"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ConfigError(f"{name}={value!r} is not allowed: it must be a finite "
-                                  f"number >= 0")
+                raise ConfigError(
+                    f"{name}={value!r} is not allowed: it must be a finite number >= 0"
+                )
         self._validate_load()
 
     def _validate_load(self) -> None:
@@ -171,7 +188,8 @@ class FrictionParams:
                 f"{load} exceeds what preload_n={self.preload_n:.3g} can hold "
                 f"(M_s = {m_s:.3g} N·m with static_friction={self.static_friction:.3g}); "
                 f"raise preload_n above {need_preload_n:.3g} N or lower load_kg below "
-                f"{max_load_kg:.3g} kg")
+                f"{max_load_kg:.3g} kg"
+            )
         if m_l >= m_k:
             need_preload_n = m_l / (per_newton * self.kinetic_friction)
             max_load_kg = m_k / (self.gravity_m_s2 * self.arm_m)
@@ -180,7 +198,8 @@ class FrictionParams:
                 f"(preload_n={self.preload_n:.3g}, kinetic_friction="
                 f"{self.kinetic_friction:.3g}): a rotor sliding backward under it never "
                 f"stops; raise preload_n above {need_preload_n:.3g} N or lower load_kg below "
-                f"{max_load_kg:.3g} kg")
+                f"{max_load_kg:.3g} kg"
+            )
 
 
 PRESETS: dict[str, FrictionParams] = {

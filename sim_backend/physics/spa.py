@@ -20,8 +20,9 @@ class SpaResponse:
     def __init__(self, params: FrictionParams, rate_hz: float, initial_v: float = 0.0) -> None:
         self._m_per_v = params.stroke_m_per_v
         self._filter = (
-            SecondOrderLowPass(params.spa_resonance_hz, params.spa_damping_ratio, rate_hz,
-                               initial_v)  # fmt: skip
+            SecondOrderLowPass(
+                params.spa_resonance_hz, params.spa_damping_ratio, rate_hz, initial_v
+            )
             if params.spa_resonance_hz > 0
             else None
         )

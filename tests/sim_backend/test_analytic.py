@@ -48,7 +48,8 @@ def test_critical_n_solves_its_equation(params: FrictionParams, expected: float)
     assert n_star == pytest.approx(expected, abs=0.01)
     # at n* the peak SPA acceleration is exactly the critical one
     assert peak_accel_rad_s2(params, V0, T1, n_star) == pytest.approx(
-        params.critical_accel_rad_s2, rel=1e-12)
+        params.critical_accel_rad_s2, rel=1e-12
+    )
 
 
 def test_slip_onset_t4() -> None:
@@ -93,7 +94,8 @@ def test_predicted_modes() -> None:
 def test_step_without_loss_matches_both_modes_of_the_paper() -> None:
     # below n* it is the stick-shoot step
     assert step_without_loss_rad(PAPER, V0, T1, 12) == pytest.approx(
-        stick_shoot_step_rad(PAPER, V0, T1, 12), rel=1e-12)
+        stick_shoot_step_rad(PAPER, V0, T1, 12), rel=1e-12
+    )
     # above n*: stick until T4, slip at (M_k − M_L)/I_eff until T1, coast at ε_d
     n = 10
     t4 = slip_onset_s(ONE_G, V0, T1, n)
@@ -104,7 +106,8 @@ def test_step_without_loss_matches_both_modes_of_the_paper() -> None:
     w1 = w4 + eps_r * (T1 - t4)
     angle = phi0 * (t4 / T1) ** n + w4 * (T1 - t4) + 0.5 * eps_r * (T1 - t4) ** 2
     assert step_without_loss_rad(ONE_G, V0, T1, n) == pytest.approx(
-        angle + w1**2 / (2 * ONE_G.shoot_decel_rad_s2), rel=1e-12)
+        angle + w1**2 / (2 * ONE_G.shoot_decel_rad_s2), rel=1e-12
+    )
     # the step is continuous across n*
     n_star = critical_n(PAPER, V0, T1)
     below = step_without_loss_rad(PAPER, V0, T1, n_star * (1 - 1e-9))
@@ -115,8 +118,9 @@ def test_step_without_loss_matches_both_modes_of_the_paper() -> None:
 def test_sampling_correction_ends_the_rise_half_a_sample_early() -> None:
     rate_hz = 1e6
     early = T1 - 0.5 / rate_hz
-    expected = (117e-6 * (early / T1) ** 16
-                + (117e-6 * 16 * early**15 / T1**16) ** 2 / (2 * PAPER.shoot_decel_rad_s2))
+    expected = 117e-6 * (early / T1) ** 16 + (117e-6 * 16 * early**15 / T1**16) ** 2 / (
+        2 * PAPER.shoot_decel_rad_s2
+    )
     assert step_without_loss_rad(PAPER, V0, T1, 16, rate_hz) == pytest.approx(expected)
     with pytest.raises(ConfigError, match="n = 1 or n >= 2"):
         step_without_loss_rad(PAPER, V0, T1, 1.5)

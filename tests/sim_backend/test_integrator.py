@@ -40,14 +40,15 @@ def power(n: float, direction: str = "forward") -> PowerDrive:
     return PowerDrive(V0, F_HZ, n, T1, DT1, direction)  # type: ignore[arg-type]
 
 
-def simulate(params: FrictionParams, drive: Drive, rate_hz: float = RATE,
-             cycles: int = 3) -> tuple[np.ndarray, Trajectory]:
+def simulate(
+    params: FrictionParams, drive: Drive, rate_hz: float = RATE, cycles: int = 3
+) -> tuple[np.ndarray, Trajectory]:
     """Steps per cycle [rad] (angle at the start of the next cycle minus at the start of this
     one) and the trajectory, the rotor starting at rest."""
     volts = drive.samples(rate_hz, cycles)
     n = drive.period_samples(rate_hz)
     traj = Rotor(params, rate_hz).advance(volts * params.stroke_m_per_v, events=True)
-    at_cycle_start = np.concatenate([[0.0], traj.angle_rad[n - 1::n]])
+    at_cycle_start = np.concatenate([[0.0], traj.angle_rad[n - 1 :: n]])
     return np.diff(at_cycle_start), traj
 
 
@@ -59,7 +60,7 @@ def backward_travel_rad(params: FrictionParams, drive: Drive) -> float:
     """How far the rotor moves backward during the last of three cycles [rad] (≥ 0)."""
     _, traj = simulate(params, drive)
     n = drive.period_samples(RATE)
-    last = traj.angle_rad[-n - 1:]
+    last = traj.angle_rad[-n - 1 :]
     return float(-np.minimum(np.diff(last), 0.0).sum())
 
 
@@ -68,6 +69,7 @@ def loaded(load_g: float, preload_n: float = 0.06) -> FrictionParams:
 
 
 # --- events and rest -------------------------------------------------------------------------
+
 
 def test_events_are_found_exactly_inside_the_sample_interval() -> None:
     """An SPA that jumps to a constant velocity, then stops: the rotor slips at the start
@@ -85,18 +87,21 @@ def test_events_are_found_exactly_inside_the_sample_interval() -> None:
     # slip starts on interval 1 (the first with acceleration); the rotor reaches v at dt + v/ε_k
     # (not on a sample boundary: 24.6 µs)
     np.testing.assert_allclose(traj.slip_start_s, [dt, (k_stop + 1) * dt], rtol=1e-12)
-    np.testing.assert_allclose(traj.stick_s, [dt + v / eps_k, (k_stop + 1) * dt + v / eps_d],
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        traj.stick_s, [dt + v / eps_k, (k_stop + 1) * dt + v / eps_d], rtol=1e-12
+    )
     # the shoot: from the knot where the SPA starts stopping, v²/(2ε_d) further, then at rest
-    assert traj.angle_rad[-1] == pytest.approx(traj.angle_rad[k_stop] + v**2 / (2 * eps_d),
-                                               rel=1e-12)
+    assert traj.angle_rad[-1] == pytest.approx(
+        traj.angle_rad[k_stop] + v**2 / (2 * eps_d), rel=1e-12
+    )
     assert traj.velocity_rad_s[-1] == 0.0 and traj.stuck[-1]
 
 
 @pytest.mark.parametrize("load_g", [0.0, 1.0, 1.5])
 @pytest.mark.parametrize("held_v", [0.0, 100.0])
-def test_rotor_at_rest_under_a_holdable_load_stays_exactly_still(load_g: float,
-                                                                 held_v: float) -> None:
+def test_rotor_at_rest_under_a_holdable_load_stays_exactly_still(
+    load_g: float, held_v: float
+) -> None:
     p = loaded(load_g)
     x_m = held_v * p.stroke_m_per_v
     state = RotorState(angle_rad=0.25, drive_prev_m=x_m, drive_prev2_m=x_m)
@@ -118,10 +123,10 @@ def test_load_at_the_holding_limit_still_holds() -> None:
 
 # --- friction signs --------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("load_g", [0.0, 1.0])
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_friction_only_ever_reduces_the_relative_sliding_speed(load_g: float,
-                                                               seed: int) -> None:
+def test_friction_only_ever_reduces_the_relative_sliding_speed(load_g: float, seed: int) -> None:
     """While slipping, d|u|/dt = sgn(u)·(a_s + M_L/I_eff) − M_k/I_eff for the relative velocity
     u = θ̇_s − θ̇: whatever the SPA and the load do to |u|, friction always takes M_k/I_eff
     away, never adds. Checked on every slipping interval of a rough random drive."""
@@ -169,10 +174,14 @@ def test_slip_slip_when_the_spa_always_outruns_friction() -> None:
 
 # --- block invariance ------------------------------------------------------------------------
 
+
 def _mixed_drive_m(params: FrictionParams) -> np.ndarray:
     """Forward and backward cycles through stick, slip, shoot and step loss."""
-    parts = [power(20).samples(RATE, 3), power(10, "backward").samples(RATE, 3),
-             SawtoothDrive(V0, F_HZ, 0.99).samples(RATE, 2)]
+    parts = [
+        power(20).samples(RATE, 3),
+        power(10, "backward").samples(RATE, 3),
+        SawtoothDrive(V0, F_HZ, 0.99).samples(RATE, 2),
+    ]
     return np.concatenate(parts) * params.stroke_m_per_v
 
 
@@ -215,6 +224,7 @@ def test_empty_block_and_bad_samples() -> None:
 
 # --- agreement with the analytic model -------------------------------------------------------
 
+
 def _grid(mode: Mode, ns: list[float]) -> list[tuple[float, float, float]]:
     points = []
     for load_g in (0.0, 0.5, 1.0, 1.5):
@@ -223,8 +233,9 @@ def _grid(mode: Mode, ns: list[float]) -> list[tuple[float, float, float]]:
                 p = loaded(load_g, preload_n)
             except ConfigError:
                 continue  # 1.5 g on 0.04 N: not holdable
-            points += [(load_g, preload_n, n) for n in ns
-                       if predicted_mode(p, V0, T1, DT1, n) is mode]
+            points += [
+                (load_g, preload_n, n) for n in ns if predicted_mode(p, V0, T1, DT1, n) is mode
+            ]
     return points
 
 
@@ -237,21 +248,24 @@ def test_the_stick_shoot_grid_covers_the_paper_range() -> None:
 
 
 @pytest.mark.parametrize(("load_g", "preload_n", "n"), STICK_SHOOT_GRID)
-def test_stick_shoot_step_is_phi0_plus_the_overshoot(load_g: float, preload_n: float,
-                                                     n: float) -> None:
+def test_stick_shoot_step_is_phi0_plus_the_overshoot(
+    load_g: float, preload_n: float, n: float
+) -> None:
     """φ = φ0 + ω1²/(2ε_d) within 1 %, at 4 MS/s where the sampling correction is < 0.3 %;
     and at the bench's 1 MS/s within 0.01 % once the rise is taken to end half a sample early
     (the first-order effect of the sampled drive, docs/physics.md)."""
     p = loaded(load_g, preload_n)
     drive = power(n)
-    assert steady_step(p, drive, 4e6) == pytest.approx(stick_shoot_step_rad(p, V0, T1, n),
-                                                       rel=0.01)
+    assert steady_step(p, drive, 4e6) == pytest.approx(stick_shoot_step_rad(p, V0, T1, n), rel=0.01)
     assert steady_step(p, drive, RATE) == pytest.approx(
-        step_without_loss_rad(p, V0, T1, n, RATE), rel=1e-4)
+        step_without_loss_rad(p, V0, T1, n, RATE), rel=1e-4
+    )
 
 
-@pytest.mark.parametrize(("load_g", "n"), [(0.0, 18), (0.0, 20), (0.0, 24), (1.0, 8),
-                                           (1.0, 10), (1.0, 16), (1.5, 6), (1.5, 12)])
+@pytest.mark.parametrize(
+    ("load_g", "n"),
+    [(0.0, 18), (0.0, 20), (0.0, 24), (1.0, 8), (1.0, 10), (1.0, 16), (1.5, 6), (1.5, 12)],
+)
 def test_stick_slip_shoot_step_follows_the_slipping_rise(load_g: float, n: float) -> None:
     """Above n* (Eq. 16 + shoot): stick to T4, slip at (M_k − M_L)/I_eff, coast at ε_d."""
     p = loaded(load_g)
@@ -259,12 +273,14 @@ def test_stick_slip_shoot_step_follows_the_slipping_rise(load_g: float, n: float
     assert predicted_mode(p, V0, T1, DT1, n) is Mode.STICK_SLIP_SHOOT
     assert backward_travel_rad(p, drive) == 0.0  # no step loss, so Eq. 16 applies
     assert steady_step(p, drive, RATE) == pytest.approx(
-        step_without_loss_rad(p, V0, T1, n, RATE), rel=0.01)
+        step_without_loss_rad(p, V0, T1, n, RATE), rel=0.01
+    )
 
 
 @pytest.mark.parametrize("rate_hz", [250e3, 1e6])
-@pytest.mark.parametrize(("load_g", "n"), [(0.0, 17), (0.0, 20), (0.0, 24), (1.0, 8),
-                                           (1.0, 10), (1.5, 6), (1.5, 12)])
+@pytest.mark.parametrize(
+    ("load_g", "n"), [(0.0, 17), (0.0, 20), (0.0, 24), (1.0, 8), (1.0, 10), (1.5, 6), (1.5, 12)]
+)
 def test_slip_onset_is_t4_within_one_sample(load_g: float, n: float, rate_hz: float) -> None:
     p = loaded(load_g)
     t4 = slip_onset_s(p, V0, T1, n)
@@ -277,27 +293,29 @@ def test_slip_onset_is_t4_within_one_sample(load_g: float, n: float, rate_hz: fl
 
 # --- dependence on the DAQ rate --------------------------------------------------------------
 
+
 @pytest.mark.parametrize(("load_g", "n"), [(1.0, 2), (1.5, 2)])
-def test_steps_agree_within_half_a_percent_from_250_ks_s_to_2_ms_s(load_g: float,
-                                                                   n: float) -> None:
+def test_steps_agree_within_half_a_percent_from_250_ks_s_to_2_ms_s(load_g: float, n: float) -> None:
     """Where the claim holds for the paper drive: slow ramp ends (ω1·dt ≪ step) and a shoot
     that outlasts the return (Δt2 > Δt1 + one sample), so neither the half-sample corner nor
     the sampled shape of the return matters. Elsewhere see the next test and docs/physics.md."""
     p = loaded(load_g)
-    assert steady_step(p, power(n), 250e3) == pytest.approx(steady_step(p, power(n), 2e6),
-                                                            rel=5e-3)
+    assert steady_step(p, power(n), 250e3) == pytest.approx(steady_step(p, power(n), 2e6), rel=5e-3)
 
 
-@pytest.mark.parametrize(("load_g", "preload_n", "n"),
-                         [pt for pt in STICK_SHOOT_GRID if pt[2] >= 3])
-def test_rate_dependence_is_the_half_sample_corner(load_g: float, preload_n: float,
-                                                   n: float) -> None:
+@pytest.mark.parametrize(
+    ("load_g", "preload_n", "n"), [pt for pt in STICK_SHOOT_GRID if pt[2] >= 3]
+)
+def test_rate_dependence_is_the_half_sample_corner(
+    load_g: float, preload_n: float, n: float
+) -> None:
     """Why the steps of sharper drives move by more than 0.5 % between 250 kS/s and 2 MS/s
     (−3.7 % at n = 16, 0 g): the smoothed staircase leaves the ramp at T1 − dt/2, at
     ≈ φ0 − ω1·dt/2 and ≈ ω1 − ε_max·dt/2. That prediction accounts for the whole change."""
     p = loaded(load_g, preload_n)
     drive = power(n)
     change = steady_step(p, drive, 250e3) - steady_step(p, drive, 2e6)
-    predicted = (step_without_loss_rad(p, V0, T1, n, 250e3)
-                 - step_without_loss_rad(p, V0, T1, n, 2e6))
+    predicted = step_without_loss_rad(p, V0, T1, n, 250e3) - step_without_loss_rad(
+        p, V0, T1, n, 2e6
+    )
     assert change == pytest.approx(predicted, abs=1e-3 * stick_shoot_step_rad(p, V0, T1, n))

@@ -31,8 +31,12 @@ def test_derived_quantities_in_si_units() -> None:
     assert p.load_torque_n_m == pytest.approx(1e-3 * G * 2e-3)  # 1.96e-5 N·m
     assert p.static_torque_n_m == pytest.approx(2 * 0.06 * 0.20 * 2e-3)  # 4.8e-5 N·m
     assert p.kinetic_torque_n_m == pytest.approx(2 * 0.06 * p.kinetic_friction * 2e-3)
-    m_s, m_k, m_l, i_eff = (p.static_torque_n_m, p.kinetic_torque_n_m, p.load_torque_n_m,
-                            p.inertia_eff_kg_m2)
+    m_s, m_k, m_l, i_eff = (
+        p.static_torque_n_m,
+        p.kinetic_torque_n_m,
+        p.load_torque_n_m,
+        p.inertia_eff_kg_m2,
+    )
     assert p.critical_accel_rad_s2 == pytest.approx((m_s - m_l) / i_eff)  # ≈ 4981 rad/s²
     assert p.shoot_decel_rad_s2 == pytest.approx((m_k + m_l) / i_eff)
     assert FrictionParams().critical_accel_rad_s2 == pytest.approx(4.8e-5 / 2.1e-9)
@@ -48,9 +52,21 @@ def test_explicit_load_arm_is_kept() -> None:
 def test_to_dict_and_with_values() -> None:
     p = FrictionParams()
     d = p.to_dict()
-    assert list(d) == ["radius_m", "inertia_kg_m2", "contacts", "preload_n", "static_friction",
-                       "kinetic_friction", "load_kg", "load_arm_m", "stroke_m",
-                       "stroke_ref_v", "gravity_m_s2", "spa_resonance_hz", "spa_damping_ratio"]
+    assert list(d) == [
+        "radius_m",
+        "inertia_kg_m2",
+        "contacts",
+        "preload_n",
+        "static_friction",
+        "kinetic_friction",
+        "load_kg",
+        "load_arm_m",
+        "stroke_m",
+        "stroke_ref_v",
+        "gravity_m_s2",
+        "spa_resonance_hz",
+        "spa_damping_ratio",
+    ]
     assert FrictionParams(**d) == p  # type: ignore[arg-type]
     q = p.with_values(load_kg=0.5e-3)
     assert q.load_kg == 0.5e-3 and p.load_kg == 0.0
@@ -89,8 +105,9 @@ def test_load_exactly_at_the_kinetic_torque_is_refused() -> None:
     p.with_values(load_kg=m_k_load_kg * (1 - 1e-9))  # just below: allowed
 
 
-@pytest.mark.parametrize("name", ["radius_m", "inertia_kg_m2", "preload_n", "stroke_m",
-                                  "stroke_ref_v"])
+@pytest.mark.parametrize(
+    "name", ["radius_m", "inertia_kg_m2", "preload_n", "stroke_m", "stroke_ref_v"]
+)
 @pytest.mark.parametrize("value", [0.0, -1e-3, math.nan, math.inf])
 def test_non_positive_or_non_finite_values_are_refused(name: str, value: float) -> None:
     with pytest.raises(ConfigError, match=rf"{name}=.*must be a finite number > 0"):

@@ -1,0 +1,352 @@
+"""Drive-and-measure runs on the simulated bench, as `labrig run` and the GUI use them."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import labrig.recording
+from drivers.errors import LimitError
+from labrig.cli.main import main
+from labrig.config import RigConfig, load_rig
+from labrig.config.resolve import physics_params
+from labrig.engine import Engine, PointResult, RunControl, RunListener
+from labrig.rig import Rig, build_rig
+from labrig.sequence import load_sequence
+from labrig.simulation import simulate
+
+ROOT = Path(__file__).resolve().parents[2]
+SEQUENCES = ROOT / "configs" / "sequences"
+
+
+def sequence_file(tmp_path: Path, text: str, name: str = "seq.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def rig_with(**sections: dict[str, object]) -> Rig:
+    config = RigConfig()
+    for name, changes in sections.items():
+        config = dataclasses.replace(
+            config, **{name: dataclasses.replace(getattr(config, name), **changes)}
+        )
+    return build_rig(config)
+
+
+def run_points(rig: Rig, path: Path, **kwargs: object) -> list[PointResult]:
+    return Engine(rig, load_sequence(path), **kwargs).run()  # type: ignore[arg-type]
+
+
+# --- the main job ----------------------------------------------------------------------------
+
+
+def test_demo_runs_records_and_summarises(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "demo.h5"
+    assert main(["run", str(SEQUENCES / "demo.toml"), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "complete: 3 of 3 runs recorded in" in printed and "stick-shoot" in printed
+    with labrig.recording.open(out) as recording:
+        assert [r.end_state for r in recording.runs] == ["complete"] * 3
+        run = recording.runs[2]
+        assert run.parameters["n"] == 16
+        assert len(run.steps.cycles) == 20  # type: ignore[union-attr]
+        assert run.simulation is not None and run.simulation.seed == 1
+
+
+def test_json_contract_and_agreement_with_the_bare_physics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Measured through DAQ, amplifier and a noisy, quantising sensor, the steps agree with
+    `labrig simulate` within the sensor noise (plus <= 0.5 % for the amplifier's bandwidth)."""
+    seq = sequence_file(
+        tmp_path, "[run]\ncycles = 20\n[sweep]\nload_kg = [0.0, 1e-3]\nn = [2, 6, 12]\n"
+    )
+    assert main(["run", str(seq), "--out", str(tmp_path / "a.h5"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "complete" and out["file"].endswith("a.h5")
+    assert len(out["points"]) == 6
+    for point in out["points"]:
+        assert set(point) >= {"params", "mean_step_rad", "mean_velocity_rad_s", "mode", "cycles"}
+        assert point["cycles"] == 20
+        params = physics_params("paper", {"load_kg": point["params"]["load_kg"]})
+        drive = load_sequence(seq).drive
+        expected = simulate(
+            params, dataclasses.replace(drive, n=point["params"]["n"]).build(), 1e6, 3
+        )
+        bare = expected.summary.cycles[-1].step_rad
+        noise = 4 * point["std_step_rad"] / np.sqrt(point["cycles"])
+        assert abs(point["mean_step_rad"] - bare) <= noise + 0.005 * bare, point
+
+
+def test_fig10_trend_from_measured_data(tmp_path: Path) -> None:
+    seq = sequence_file(
+        tmp_path,
+        "[run]\ncycles = 10\n[sweep]\nload_kg = [0.0, 1e-3, 1.5e-3]\n"
+        "n = [2, 4, 6, 8, 10, 14, 18, 22]\n",
+    )
+    results = run_points(build_rig(load_rig(None)), seq)
+    best = {}
+    for load in (0.0, 1e-3, 1.5e-3):
+        steps = {
+            r.plan.point.swept["n"]: r.summary.mean_step_rad
+            for r in results
+            if r.plan.point.swept["load_kg"] == load
+        }
+        best[load] = max(steps, key=steps.__getitem__)
+    assert best[0.0] > best[1e-3] > best[1.5e-3]
+    assert 14 <= best[0.0] <= 22 and 4 <= best[1e-3] <= 10
+
+
+# --- preflight: each limit refuses before anything is output ---------------------------------
+
+REFUSALS = {
+    "DAQ range": ({}, "amplitude_v = 210.0", r"DAQ output 10\.5 V .*must be <= 10.*amplitude_v"),
+    "amplifier output": (
+        {"amplifier": {"output_max_v": 120.0}},
+        "amplitude_v = 130.0",
+        r"amplifier output 130 V .*<= 120",
+    ),
+    "SPA limit": ({}, "amplitude_v = 160.0", r"SPA voltage 160 V .*<= 150"),
+    "DAQ resolution": ({}, "amplitude_v = 0.5", r"DAQ codes over the drive 81\.9.*>= 100"),
+    "peak current": ({}, "return_s = 1e-6", r"peak current at the steepest edge 0\.6 A .*return_s"),
+    "RMS current": ({"amplifier": {"rms_current_a": 0.002}}, "", r"RMS current 0\.003.*<= 0\.002"),
+    "DAQ rate": (
+        {"daq": {"rate_hz": 2e6}, "sensor": {"rate_hz": 1e5}},
+        "",
+        r"(DAQ sample rate 2e\+06 Hz .*<= 1e\+06|rate)",
+    ),
+}
+
+
+@pytest.mark.parametrize("limit", sorted(REFUSALS))
+def test_preflight_refuses_each_limit_before_output(limit: str, tmp_path: Path) -> None:
+    sections, drive_line, pattern = REFUSALS[limit]
+    rig = rig_with(**sections)  # type: ignore[arg-type]
+    seq = sequence_file(tmp_path, f"[drive]\n{drive_line}\n[run]\ncycles = 2\n")
+    with pytest.raises(LimitError, match=pattern):
+        Engine(rig, load_sequence(seq))
+    assert rig.bench.ao.generated == 0 and rig.bench.tick == 0  # type: ignore[attr-defined]
+
+
+def test_preflight_refusal_is_exit_2_on_the_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    seq = sequence_file(tmp_path, "[drive]\nreturn_s = 1e-6\n")
+    assert main(["run", str(seq), "--out", str(tmp_path / "x.h5")]) == 2
+    err = capsys.readouterr().err
+    assert "preflight refused" in err and err.count("\n") == 1
+    assert not (tmp_path / "x.h5").exists()
+
+
+# --- pause, abort, faults: every exit leaves 0 V ---------------------------------------------
+
+
+class After(RunListener):
+    """Calls ``action`` once, when ``cycles`` cycles of the first run have been analysed."""
+
+    def __init__(self, cycles: int, action: object) -> None:
+        self.cycles, self.action, self.seen = cycles, action, 0
+
+    def cycle_analysed(self, cycle: object) -> None:
+        self.seen += 1
+        if self.seen == self.cycles:
+            self.action()  # type: ignore[operator]
+
+
+def test_pause_and_resume_give_the_same_steps(tmp_path: Path) -> None:
+    # 60 cycles: more than the engine's write-ahead (50 ms = 25 cycles), which a pause lets
+    # play out before the hold begins
+    seq = sequence_file(tmp_path, "[drive]\nn = 8\n[run]\ncycles = 60\n")
+    plain = run_points(build_rig(load_rig(None)), seq)[0].summary
+    control = RunControl()
+
+    class Resume(RunListener):
+        blocks = 0
+
+        def sensor_block(self, block: object) -> None:
+            if control.paused:
+                self.blocks += 1
+                if self.blocks == 5:
+                    control.resume()
+
+    resume = Resume()
+    paused = run_points(
+        build_rig(load_rig(None)), seq, control=control, listeners=[After(3, control.pause), resume]
+    )[0]
+    assert paused.status == "complete" and resume.blocks == 5
+    assert len(paused.summary.cycles) == len(plain.cycles) == 60
+    # the pause added rest between cycles, not motion: steps agree within the sensor noise
+    diff = paused.summary.steps_rad - plain.steps_rad
+    assert np.abs(diff).max() < 5 * plain.std_step_rad + 1e-6
+    starts = [c.start_s for c in paused.summary.cycles]
+    gaps = np.diff(starts)
+    assert gaps.max() > 0.04 and np.median(gaps) == pytest.approx(2e-3)
+
+
+def test_abort_mid_run_leaves_0_v_and_an_aborted_record(tmp_path: Path) -> None:
+    from labrig.run_record import RecordingListener
+
+    seq_path = sequence_file(tmp_path, "[drive]\nn = 8\n[run]\ncycles = 50\n[sweep]\nn = [4, 8]\n")
+    seq = load_sequence(seq_path)
+    rig = build_rig(load_rig(None))
+    control = RunControl()
+    recording = RecordingListener(tmp_path / "r.h5", seq)
+    results = Engine(
+        rig, seq, control=control, listeners=[recording, After(10, control.abort)]
+    ).run()
+    recording.close()
+    assert [r.status for r in results] == ["aborted"]
+    bench = rig.bench
+    assert bench.ao.hold_v.tolist() == [0.0] and abs(bench.spa_v) < 1e-3  # type: ignore[attr-defined]
+    assert not rig.amplifier.enabled
+    with labrig.recording.open(tmp_path / "r.h5") as f:
+        assert [r.end_state for r in f.runs] == ["aborted"]
+        drive = f.runs[0].drive
+        assert drive is not None and drive.daq_v("ao0")[-1] >= 0  # the record holds the drive
+
+
+def test_amplifier_fault_mid_run_fails_the_run_at_0_v(tmp_path: Path) -> None:
+    seq = sequence_file(tmp_path, "[run]\ncycles = 30\n")
+    rig = build_rig(load_rig(None))
+
+    def trip() -> None:
+        rig.bench.amp.fault = "over-current shutdown"  # type: ignore[attr-defined]
+
+    (result,) = run_points(rig, seq, listeners=[After(5, trip)])
+    assert result.status == "failed: amplifier: over-current shutdown"
+    assert rig.bench.ao.hold_v.tolist() == [0.0]  # type: ignore[attr-defined]
+
+
+# --- determinism, sweeps, the operator -------------------------------------------------------
+
+
+def test_same_seed_same_bytes_other_seed_other_noise(tmp_path: Path) -> None:
+    files = []
+    for name, seed in (("a", "7"), ("b", "7"), ("c", "8")):
+        out = tmp_path / f"{name}.h5"
+        assert main(["run", str(SEQUENCES / "demo.toml"), "--out", str(out), "--seed", seed]) == 0
+        with labrig.recording.open(out) as f:
+            files.append(f.runs[1].streams["displacement"].displacement_m.copy())
+    assert np.array_equal(files[0], files[1])
+    assert not np.array_equal(files[0], files[2])
+
+
+def test_sweep_expansion_grid_zip_and_ranges(tmp_path: Path) -> None:
+    grid = load_sequence(
+        sequence_file(
+            tmp_path, "[sweep]\nload_kg = [0, 1e-3]\nn = {start = 2, stop = 6, step = 2}\n"
+        )
+    )
+    assert [p.swept for p in grid.points()] == [
+        {"load_kg": load, "n": n} for load in (0.0, 1e-3) for n in (2.0, 4.0, 6.0)
+    ]
+    assert grid.points()[4].drive.n == 4.0 and grid.points()[4].physics == {"load_kg": 1e-3}
+    zipped = load_sequence(
+        sequence_file(
+            tmp_path,
+            '[sweep]\nmode = "zip"\nn = [2, 4]\ndirection = ["forward", "backward"]\n',
+            "z.toml",
+        )
+    )
+    assert [(p.drive.n, p.drive.direction) for p in zipped.points()] == [
+        (2.0, "forward"),
+        (4.0, "backward"),
+    ]
+    spaced = load_sequence(
+        sequence_file(
+            tmp_path, "[sweep]\npreload_n = {start = 0.04, stop = 0.08, num = 3}\n", "r.toml"
+        )
+    )
+    assert [p.swept["preload_n"] for p in spaced.points()] == pytest.approx([0.04, 0.06, 0.08])
+    shipped = {
+        name: len(load_sequence(SEQUENCES / f"{name}.toml").points())
+        for name in ("demo", "paper-fig10", "sawtooth-load", "preload")
+    }
+    assert shipped == {"demo": 3, "paper-fig10": 72, "sawtooth-load": 7, "preload": 28}
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[sweep]\nfrequency = [1, 2]\n", "cannot sweep 'frequency'"),
+        ('[sweep]\nmode = "zip"\nn = [1, 2]\nload_kg = [0]\n', "lists of one length"),
+        ("[sweep]\nn = {start = 1, stop = 3}\n", "needs start, stop and num"),
+        ("[run]\ncycles = 0\n", "run.cycles = 0 is out of range"),
+        ("[drive]\nrise_s = 1.5e-3\nreturn_s = 0.6e-3\n", "exceeds the period"),
+        ("[sweep]\nn = []\n", "no values"),
+        ("[drve]\nn = 3\n", "unknown key 'drve'"),
+    ],
+)
+def test_bad_sequences_are_one_line_exit_2(
+    text: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    seq = sequence_file(tmp_path, text)
+    assert main(["run", str(seq), "--out", str(tmp_path / "x.h5")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_operator_is_asked_for_each_new_load_and_the_answer_recorded(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rig = tmp_path / "rig.toml"
+    rig.write_text(
+        (ROOT / "configs" / "sim.toml")
+        .read_text()
+        .replace("realtime = false", "realtime = false\nask_operator = true"),
+        encoding="utf-8",
+    )
+    seq = sequence_file(tmp_path, "[run]\ncycles = 3\n[sweep]\nload_kg = [0.0, 1e-3]\nn = [4, 6]\n")
+    monkeypatch.setattr("sys.stdin", io.StringIO("\n0.00098\n"))  # confirm 0 g; 0.98 g set
+    out = tmp_path / "op.h5"
+    assert main(["run", str(seq), "--rig", str(rig), "--out", str(out)]) == 0
+    prompts = capsys.readouterr().out.count("on the bench, then press Enter")
+    assert prompts == 2  # once per load, not per point
+    with labrig.recording.open(out) as f:
+        confirmed = [r.parameters.get("load_kg_confirmed") for r in f.runs]
+    assert confirmed == [0.0, None, 0.00098, None]
+
+
+def test_ctrl_c_stops_cleanly_and_keeps_the_record(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text(
+        (ROOT / "configs" / "sim.toml").read_text().replace("realtime = false", "realtime = true"),
+        encoding="utf-8",
+    )
+    seq = sequence_file(tmp_path, "[run]\ncycles = 3000\n")  # 6 s at wall-clock pace
+    out = tmp_path / "ctrl-c.h5"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "labrig", "run", str(seq), "--rig", str(rig), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    deadline = time.monotonic() + 20
+    while not out.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # let it record a while
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 1, stderr
+    assert "interrupted (Ctrl-C)" in stderr and "Traceback" not in stderr
+    assert "aborted: 1 of 1 runs recorded" in stdout
+    with labrig.recording.open(out) as f:
+        (run,) = f.runs
+        assert run.end_state == "aborted"
+        assert run.streams["displacement"].samples > 10_000  # > 0.1 s kept at 100 kS/s
