@@ -48,11 +48,13 @@ class MeasuredCycles:
         self._done: list[CycleResult] = []
         self._t = np.zeros(0)
         self._angle = np.zeros(0)
+        self._dt_s = timing.period_s  # the sensor's sample period, from its blocks
 
     def add_cycle(self, start_s: float) -> None:
         self._starts.append(start_s)
 
     def add_block(self, block: SampleBlock) -> list[CycleResult]:
+        self._dt_s = block.dt_s
         valid = block.status == SampleStatus.VALID
         self._t = np.concatenate([self._t, block.time_s[valid]])
         angle = self.timing.direction * block.displacement_m[valid] / self.timing.sensor_radius_m
@@ -88,14 +90,13 @@ class MeasuredCycles:
         rest = self._values_in(self._rest_window(start_s + tm.period_s))
         end = float(rest.mean())
         after = self._values_in((start_s + tm.rise_s, start_s + tm.period_s))
-        dt_s = float(np.median(np.diff(self._t))) if self._t.size > 1 else tm.period_s
-        width = max(1, min(after.size, round(SMOOTH_S / dt_s)))
+        width = max(1, min(after.size, round(SMOOTH_S / self._dt_s)))
         smooth = np.convolve(after, np.ones(width) / width, mode="valid")
         peak = float(smooth.max())
         # the angle at T1, read one sensor lag later, from the three nearest samples
         t_rise_end = start_s + tm.rise_s + tm.sensor_lag_s
-        nearest = np.argsort(np.abs(self._t - t_rise_end))[:3]
-        at_rise_end = float(self._angle[nearest].mean())
+        at = int(np.searchsorted(self._t, t_rise_end))  # times are sorted
+        at_rise_end = float(self._angle[max(0, at - 1) : at + 2].mean())
         # a difference of smoothed values is real only above ~3 sigma of their noise
         floor = 3.0 * float(rest.std()) / np.sqrt(width)
         loss = max(0.0, peak - end)
