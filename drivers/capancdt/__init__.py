@@ -1,0 +1,5 @@
+"""Micro-Epsilon capaNCDT displacement sensors: the 6200 on Ethernet, the 61x4 on RS-485.
+
+Protocols are pure modules (`ascii`, `stream`, `telegram`); the drivers (`ethernet`, `rs485`)
+add the transports. pyserial is imported only when a 61x4 is opened. See docs/capancdt.md.
+"""
