@@ -3,3 +3,7 @@
 Protocols are pure modules (`ascii`, `stream`, `telegram`); the drivers (`ethernet`, `rs485`)
 add the transports. pyserial is imported only when a 61x4 is opened. See docs/capancdt.md.
 """
+
+from drivers.capancdt.ethernet import CapaNCDT6200
+
+__all__ = ["CapaNCDT6200"]

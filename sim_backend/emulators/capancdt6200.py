@@ -1,0 +1,289 @@
+"""A capaNCDT 6200 controller on two loopback TCP ports: ASCII commands and the data stream.
+
+It speaks the protocol of `drivers.capancdt.ascii` and `drivers.capancdt.stream` to whatever
+connects, the real driver included. One client per port at a time. Commands: STI (sample time
+rounded to a multiple of 256 µs, the emulator's choice), TRG, AVT, AVN (stored; the emulator
+does not filter), CHS, MRA, GDP, SDP (stored, not rebound), VER; anything else is answered
+``$UNKNOWN COMMAND``. Connecting the data port starts a stream, as on the controller; the
+counter runs on across connections, the source's time starts at 0 with each stream.
+
+The first channel in ``channels`` measures the source; any other reads 25 % of the range.
+``realtime`` paces packets to the wall clock at the sample rate; otherwise they go out as
+fast as the client reads. Either way the sample times are the counter's.
+
+Run ``python -m sim_backend.emulators.capancdt6200`` to serve a 50 Hz sine until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import re
+import socket
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Self
+
+import numpy as np
+
+from drivers.capancdt import ascii
+from drivers.capancdt.stream import (
+    COUNTER_MODULUS,
+    FULL_SCALE_RAW,
+    CounterUnit,
+    HeaderOrder,
+    encode_packet,
+)
+from sim_backend.emulators.capancdt import DisplacementSource, SineSource, raw_counts
+
+SLOTS = 4  # channel slots of a 6200 controller
+SAMPLE_TIME_STEP_US = 256
+MIN_SAMPLE_TIME_US, MAX_SAMPLE_TIME_US = 256, 400_000
+PACKET_S = 0.005  # stream time per packet unless frames_per_packet says otherwise
+_POLL_S = 0.05  # how often blocked loops look at the stop flag
+_LINE_END = re.compile(rb"\r\n|\r|\n")
+
+
+@dataclass(frozen=True)
+class StreamFaults:
+    """Faults of the data stream, by packet number (0 = first packet of each connection)."""
+
+    drop_packets: frozenset[int] = frozenset()  # never sent (the counter moves on)
+    garble_packets: Mapping[int, int] = field(default_factory=dict)  # byte offset to invert
+    truncate_packets: Mapping[int, int] = field(default_factory=dict)  # bytes cut off the end
+    stall_after_packets: int | None = None  # then silence, the connection left open
+    disconnect_after_packets: int | None = None  # then the connection is closed
+
+
+class _Rejected(Exception):
+    def __init__(self, error: str) -> None:
+        super().__init__(error)
+        self.error = error
+
+
+class CapaNCDT6200Emulator:
+    """Listens on ``host``; ports 0 mean any free port (see ``command_port``, ``data_port``)."""
+
+    def __init__(
+        self,
+        source: DisplacementSource,
+        *,
+        host: str = "127.0.0.1",
+        command_port: int = 0,
+        data_port: int = 0,
+        range_m: float = 2e-3,
+        channels: tuple[int, ...] = (1,),
+        sample_time_us: int = 1024,
+        header_order: HeaderOrder = "count-size",
+        counter_unit: CounterUnit = "frame",
+        first_counter: int = 1000,
+        frames_per_packet: int | None = None,
+        realtime: bool = True,
+        faults: StreamFaults | None = None,
+        model: str = "DT6220",
+        order_number: int = 4213028,
+        serial_number: int = 1234,
+    ) -> None:
+        self.source, self.range_m, self.channels = source, range_m, channels
+        self.sample_time_us = sample_time_us
+        self.header_order: HeaderOrder = header_order
+        self.counter_unit: CounterUnit = counter_unit
+        self.frames_per_packet, self.realtime = frames_per_packet, realtime
+        self.faults = faults or StreamFaults()  # read at each new data connection
+        self.model, self.order_number, self.serial_number = model, order_number, serial_number
+        self.trigger_mode, self.averaging_type, self.averaging_number = 0, 0, 2
+        self.packets_sent = 0
+        self._next_counter = first_counter % COUNTER_MODULUS
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._open: set[socket.socket] = set()
+        self._command_listener = self._listen(host, command_port)
+        self._data_listener = self._listen(host, data_port)
+        self.command_port = self._command_listener.getsockname()[1]
+        self.data_port = self._data_listener.getsockname()[1]
+        self._threads = [
+            threading.Thread(target=self._serve, args=(self._command_listener, self._talk)),
+            threading.Thread(target=self._serve, args=(self._data_listener, self._stream)),
+        ]
+        for thread in self._threads:
+            thread.daemon = True
+            thread.start()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop serving and drop every connection at once (as a controller losing power)."""
+        self._stop.set()
+        with self._lock:
+            sockets = list(self._open)
+        for sock in sockets:
+            with contextlib.suppress(OSError):
+                sock.shutdown(socket.SHUT_RDWR)
+            sock.close()
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+
+    def _listen(self, host: str, port: int) -> socket.socket:
+        listener = socket.create_server((host, port))
+        listener.settimeout(_POLL_S)
+        self._track(listener)
+        return listener
+
+    def _track(self, sock: socket.socket) -> None:
+        with self._lock:
+            self._open.add(sock)
+
+    def _untrack(self, sock: socket.socket) -> None:
+        with self._lock:
+            self._open.discard(sock)
+        sock.close()
+
+    def _serve(self, listener: socket.socket, handle: Callable[[socket.socket], None]) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, _ = listener.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return  # closed
+            self._track(conn)
+            try:
+                handle(conn)
+            except OSError:
+                pass  # the client went away
+            finally:
+                self._untrack(conn)
+
+    # -- command port ------------------------------------------------------------------------
+
+    def _talk(self, conn: socket.socket) -> None:
+        conn.settimeout(_POLL_S)
+        pending = b""
+        while not self._stop.is_set():
+            try:
+                chunk = conn.recv(4096)
+            except TimeoutError:
+                continue
+            if not chunk:
+                return
+            *lines, pending = _LINE_END.split(pending + chunk)
+            for line in lines:
+                dollar = line.find(b"$")  # the controller ignores what comes before the $
+                if dollar >= 0:
+                    conn.sendall(self.answer(line[dollar + 1 :].decode("ascii", "replace")))
+
+    def answer(self, command: str) -> bytes:
+        """The bytes the controller sends back for ``$command``: echo, payload, OK."""
+        try:
+            reply = "$" + command + self._payload(command) + "OK"
+        except _Rejected as e:
+            reply = "$" + command + e.error
+        return reply.encode("ascii", "replace") + b"\r\n"
+
+    def _payload(self, command: str) -> str:
+        name, argument = command[:3], command[3:]
+        if name == "STI":
+            wanted = _integer(argument, 1, 10**9)
+            step = max(1, round(wanted / SAMPLE_TIME_STEP_US)) * SAMPLE_TIME_STEP_US
+            self.sample_time_us = min(MAX_SAMPLE_TIME_US, max(MIN_SAMPLE_TIME_US, step))
+            return f",{self.sample_time_us}"
+        if name in ("TRG", "AVT", "AVN"):
+            attribute, low, high = {
+                "TRG": ("trigger_mode", 0, 3),
+                "AVT": ("averaging_type", 0, 4),
+                "AVN": ("averaging_number", 2, 8),
+            }[name]
+            if argument == "?":
+                return str(getattr(self, attribute))
+            setattr(self, attribute, _integer(argument, low, high))
+            return ""
+        if argument and name in ("CHS", "MRA", "GDP", "VER"):
+            raise _Rejected(ascii.WRONG_PARAMETER)
+        slots = range(1, SLOTS + 1)
+        if name == "CHS":
+            return ",".join("1" if slot in self.channels else "0" for slot in slots)
+        if name == "MRA":
+            range_um = f"{self.range_m * 1e6:g}"
+            return ",".join(range_um if slot in self.channels else "0" for slot in slots)
+        if name == "GDP":
+            return str(self.data_port)
+        if name == "SDP":
+            _integer(argument, 1024, 65535)
+            return ""
+        if name == "VER":
+            return f"{self.model};V1.0-emulator;{self.order_number}"
+        raise _Rejected(ascii.UNKNOWN_COMMAND)
+
+    # -- data port ---------------------------------------------------------------------------
+
+    def _stream(self, conn: socket.socket) -> None:
+        faults, dt_s = self.faults, self.sample_time_us * 1e-6
+        per_packet = self.frames_per_packet or max(1, round(PACKET_S / dt_s))
+        step = len(self.channels) if self.counter_unit == "value" else 1
+        started_s = time.monotonic()
+        for packet in itertools.count():
+            frame = packet * per_packet  # frames since this stream began
+            if packet == faults.disconnect_after_packets:
+                return
+            if packet == faults.stall_after_packets:
+                self._stop.wait()
+                return
+            due_s = started_s + (frame + per_packet) * dt_s  # when its last frame is measured
+            if self._stop.wait(due_s - time.monotonic() if self.realtime else 0):
+                return
+            data = bytearray(self._packet(frame, per_packet, dt_s))
+            self._next_counter = (self._next_counter + per_packet * step) % COUNTER_MODULUS
+            if packet in faults.garble_packets:
+                data[faults.garble_packets[packet]] ^= 0xFF
+            if packet in faults.truncate_packets:
+                del data[len(data) - faults.truncate_packets[packet] :]
+            if packet not in faults.drop_packets:
+                conn.sendall(data)
+            self.packets_sent += 1
+
+    def _packet(self, frame: int, count: int, dt_s: float) -> bytes:
+        t_s = (frame + np.arange(count)) * dt_s
+        raw = np.full((count, len(self.channels)), FULL_SCALE_RAW // 4, dtype=np.int32)
+        raw[:, 0] = raw_counts(self.source.displacement_m(t_s), self.range_m, FULL_SCALE_RAW)
+        return encode_packet(
+            self._next_counter,
+            raw,
+            self.channels,
+            order_number=self.order_number,
+            serial_number=self.serial_number,
+            header_order=self.header_order,
+        )
+
+
+def _integer(text: str, low: int, high: int) -> int:
+    if not text.isascii() or not text.isdigit() or not low <= int(text) <= high:
+        raise _Rejected(ascii.WRONG_PARAMETER)
+    return int(text)
+
+
+def main() -> None:
+    """Serve a 50 Hz, ±0.5 mm sine about 1 mm until Ctrl-C."""
+    with CapaNCDT6200Emulator(SineSource(1e-3, 0.5e-3, 50.0)) as emulator:
+        print(
+            f"capaNCDT 6200 emulator: command port {emulator.command_port}, "
+            f"data port {emulator.data_port}",
+            flush=True,
+        )
+        with contextlib.suppress(KeyboardInterrupt):
+            threading.Event().wait()
+
+
+if __name__ == "__main__":
+    main()

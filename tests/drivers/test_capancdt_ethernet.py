@@ -1,0 +1,303 @@
+"""The capaNCDT 6200 driver against the emulator, over real loopback TCP."""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from drivers.capancdt import CapaNCDT6200
+from drivers.capancdt.stream import FULL_SCALE_RAW
+from drivers.errors import ConfigError, DriverError, LimitError, ProtocolError
+from drivers.types import SampleBlock, SampleStatus, SensorSettings
+from sim_backend.emulators.capancdt import SineSource
+from sim_backend.emulators.capancdt6200 import CapaNCDT6200Emulator, StreamFaults
+
+RANGE_M = 2e-3
+LSB_M = RANGE_M / FULL_SCALE_RAW
+SINE = SineSource(mean_m=1e-3, amplitude_m=0.5e-3, frequency_hz=50.0)
+PER_PACKET = 16
+FAST = SensorSettings(rate_hz=3906.25, range_m=RANGE_M)
+
+
+@dataclass(frozen=True)
+class Record:
+    first_index: int
+    time_s: np.ndarray
+    displacement_m: np.ndarray
+    status: np.ndarray
+
+
+def collect(sensor: CapaNCDT6200, samples: int, timeout_s: float = 2.0) -> Record:
+    """Read until ``samples`` have come; blocks must follow on without a gap."""
+    blocks: list[SampleBlock] = []
+    deadline, count = time.monotonic() + timeout_s, 0
+    while count < samples:
+        assert time.monotonic() < deadline, f"only {count} of {samples} samples"
+        block = sensor.read(timeout_s=0.2)
+        if blocks:
+            assert block.first_index == blocks[-1].first_index + len(blocks[-1])
+        assert block.dt_s == pytest.approx(1 / sensor_rate(sensor))
+        count += len(block)
+        blocks.append(block)
+    return Record(
+        blocks[0].first_index,
+        np.concatenate([b.time_s for b in blocks])[:samples],
+        np.concatenate([b.displacement_m for b in blocks])[:samples],
+        np.concatenate([b.status for b in blocks])[:samples],
+    )
+
+
+def sensor_rate(sensor: CapaNCDT6200) -> float:
+    settings = sensor._settings
+    assert settings is not None
+    return settings.rate_hz
+
+
+def emulator(**options: object) -> CapaNCDT6200Emulator:
+    options = {"realtime": False, "frames_per_packet": PER_PACKET, **options}
+    source = options.pop("source", SINE)
+    return CapaNCDT6200Emulator(source, **options)  # type: ignore[arg-type]
+
+
+@pytest.fixture
+def emu() -> Iterator[CapaNCDT6200Emulator]:
+    with emulator() as e:
+        yield e
+
+
+def connect(emu: CapaNCDT6200Emulator, **options: object) -> CapaNCDT6200:
+    return CapaNCDT6200("127.0.0.1", command_port=emu.command_port, **options)  # type: ignore[arg-type]
+
+
+def assert_matches_source(record: Record, source: SineSource = SINE) -> None:
+    valid = record.status == SampleStatus.VALID
+    error = np.abs(record.displacement_m[valid] - source.displacement_m(record.time_s[valid]))
+    assert error.max() <= LSB_M / 2 + 1e-15
+
+
+def test_identity_range_and_settings_come_from_the_controller(emu: CapaNCDT6200Emulator) -> None:
+    with connect(emu) as sensor:
+        assert (sensor.info.model, sensor.info.backend) == ("DT6220", "capancdt6200")
+        assert sensor.info.firmware == "V1.0-emulator;4213028"
+        assert sensor.info.address == f"127.0.0.1:{emu.command_port}"
+        assert sensor.limits.range_m == pytest.approx(RANGE_M)  # from $MRA
+        assert sensor.limits.max_rate_hz == 3906.25
+        actual = sensor.configure(SensorSettings(rate_hz=1000.0, range_m=1e-3, averaging=4))
+        assert actual == SensorSettings(rate_hz=1e6 / 1024, range_m=RANGE_M, averaging=4)
+        assert (emu.sample_time_us, emu.averaging_type, emu.averaging_number) == (1024, 1, 4)
+        sensor.start()  # on the data port $GDP named
+        assert emu.trigger_mode == 0
+        collect(sensor, 10)
+        assert sensor.info.serial == "1234"  # from the stream header
+
+
+def test_values_and_times_match_the_source(emu: CapaNCDT6200Emulator) -> None:
+    with connect(emu) as sensor:
+        sensor.configure(FAST)
+        sensor.start()
+        record = collect(sensor, 2000)
+    assert record.first_index == 0
+    assert (record.status == SampleStatus.VALID).all()
+    np.testing.assert_allclose(record.time_s, np.arange(2000) * 256e-6)
+    assert_matches_source(record)
+
+
+def test_paced_to_the_wall_clock_times_still_come_from_the_counter() -> None:
+    with emulator(realtime=True) as emu, connect(emu) as sensor:
+        sensor.configure(FAST)
+        started = time.monotonic()
+        sensor.start()
+        record = collect(sensor, 400)  # 0.1 s of stream
+        elapsed = time.monotonic() - started
+    assert 0.09 < elapsed < 1.0
+    assert_matches_source(record)
+
+
+def test_zero_before_and_while_streaming() -> None:
+    level = SineSource(mean_m=1.2e-3, amplitude_m=0.0, frequency_hz=1.0)
+    with emulator(source=level) as emu, connect(emu) as sensor:
+        sensor.configure(FAST)
+        sensor.zero()  # opens the stream briefly
+        sensor.start()
+        assert np.abs(collect(sensor, 100).displacement_m).max() <= LSB_M
+        sensor.stop()
+        emu.source = SineSource(mean_m=1.5e-3, amplitude_m=0.0, frequency_hz=1.0)
+        sensor.start()
+        assert collect(sensor, 50).displacement_m[-1] == pytest.approx(0.3e-3, abs=LSB_M)
+        sensor.zero()
+        later = collect(sensor, 200).displacement_m  # read() goes on from the zero
+        assert np.abs(later[-100:]).max() <= LSB_M
+
+
+def packet_mask(packets: set[int], total: int) -> np.ndarray:
+    mask = np.zeros(total * PER_PACKET, bool)
+    for packet in packets:
+        mask[packet * PER_PACKET : (packet + 1) * PER_PACKET] = True
+    return mask
+
+
+@pytest.mark.parametrize(
+    ("faults", "lost", "maybe_lost"),
+    [
+        (StreamFaults(drop_packets=frozenset({5, 6, 11})), {5, 6, 11}, set()),
+        (StreamFaults(garble_packets={7: 26}), {7}, set()),  # bytes-per-frame field
+        (StreamFaults(garble_packets={7: 29}), {7}, set()),  # the counter
+        # A garbled preamble hides where packet 6 ended, unless the stream paused after it.
+        (StreamFaults(garble_packets={7: 0}), {7}, {6}),
+        (StreamFaults(truncate_packets={9: 3}), {9}, set()),
+    ],
+)
+def test_lost_and_garbled_packets_are_missing_never_values(
+    faults: StreamFaults, lost: set[int], maybe_lost: set[int]
+) -> None:
+    with emulator(faults=faults) as emu, connect(emu) as sensor:
+        sensor.configure(FAST)
+        sensor.start()
+        record = collect(sensor, 20 * PER_PACKET)
+    missing = record.status[: 20 * PER_PACKET] == SampleStatus.MISSING
+    must, may = packet_mask(lost, 20), packet_mask(maybe_lost, 20)
+    assert missing[must].all() and not missing[~must & ~may].any()
+    for packet in maybe_lost:  # all or nothing
+        assert len(set(missing[packet_mask({packet}, 20)])) == 1
+    assert np.isnan(record.displacement_m[missing]).all()
+    assert_matches_source(record)
+
+
+def test_a_stall_returns_what_came_then_times_out() -> None:
+    stalling = emulator(faults=StreamFaults(stall_after_packets=5))
+    with stalling as emu, connect(emu, stall_timeout_s=0.3) as sensor:
+        sensor.configure(FAST)
+        sensor.start()
+        record = collect(sensor, 5 * PER_PACKET)
+        assert (record.status == SampleStatus.VALID).all()
+        started = time.monotonic()
+        with pytest.raises(DriverError) as caught:
+            while True:
+                assert len(sensor.read(timeout_s=0.05)) == 0
+        assert 0.25 < time.monotonic() - started < 1.0
+    message = str(caught.value)
+    assert "\n" not in message
+    assert f"127.0.0.1:{emu.data_port}: no data for" in message
+    assert "(stall timeout 0.3 s)" in message
+
+
+@pytest.mark.parametrize("how", ["emulator closed", "controller hangs up"])
+def test_a_dead_controller_is_one_driver_error(how: str) -> None:
+    faults = StreamFaults(disconnect_after_packets=8 if how == "controller hangs up" else None)
+    with emulator(realtime=True, faults=faults) as emu, connect(emu) as sensor:
+        sensor.configure(FAST)
+        sensor.start()
+        collect(sensor, 4 * PER_PACKET)
+        if how == "emulator closed":
+            emu.close()
+        with pytest.raises(DriverError) as caught:
+            for _ in range(100):
+                sensor.read(timeout_s=0.1)
+    assert "\n" not in str(caught.value)
+    assert "connection closed by the controller" in str(caught.value)
+
+
+def test_header_order_and_counter_unit_are_options() -> None:
+    options = {"header_order": "size-count", "counter_unit": "value", "channels": (1, 2)}
+    with emulator(**options) as emu:
+        with connect(emu, header_order="size-count", counter_unit="value") as sensor:
+            sensor.configure(FAST)
+            sensor.start()
+            assert_matches_source(collect(sensor, 300))
+        with connect(emu, channel=2) as sensor:  # wrong order: the driver says which to set
+            sensor.configure(FAST)
+            sensor.start()
+            with pytest.raises(ProtocolError, match="set header_order = 'size-count'"):
+                collect(sensor, 300)
+
+
+def test_channels_are_chosen_by_number() -> None:
+    with emulator(channels=(1, 2)) as emu:
+        with connect(emu, channel=2) as sensor:
+            sensor.configure(FAST)
+            sensor.start()
+            record = collect(sensor, 50)
+        np.testing.assert_allclose(record.displacement_m, RANGE_M / 4, atol=LSB_M)
+        with pytest.raises(ConfigError, match=r"channel 3 has no module; allowed: \[1, 2\]"):
+            connect(emu, channel=3)
+
+
+def test_targets_outside_the_range_are_flagged() -> None:
+    wide = SineSource(mean_m=1e-3, amplitude_m=1.5e-3, frequency_hz=50.0)
+    with emulator(source=wide) as emu, connect(emu) as sensor:
+        sensor.configure(FAST)
+        sensor.start()
+        record = collect(sensor, 500)
+    true_m = wide.displacement_m(record.time_s)
+    outside = (true_m <= LSB_M / 2) | (true_m >= RANGE_M - LSB_M / 2)
+    np.testing.assert_array_equal(record.status == SampleStatus.OUT_OF_RANGE, outside)
+    assert outside.any() and not outside.all()
+
+
+def test_settings_beyond_the_controller_change_nothing(emu: CapaNCDT6200Emulator) -> None:
+    with connect(emu) as sensor:
+        for settings, match in [
+            (SensorSettings(5000.0, RANGE_M), r"rate 5000 Hz is outside \[2.5, 3906.25\] Hz"),
+            (SensorSettings(1.0, RANGE_M), "rate 1 Hz"),
+            (SensorSettings(1000.0, 3e-3), "range 0.003 m exceeds the probe's 0.002 m"),
+            (SensorSettings(1000.0, RANGE_M, averaging=9), r"averaging 9 is outside \[1, 8\]"),
+        ]:
+            with pytest.raises(LimitError, match=match):
+                sensor.configure(settings)
+        assert emu.sample_time_us == 1024 and emu.averaging_type == 0
+
+
+def test_life_cycle_errors_and_reading_after_stop(emu: CapaNCDT6200Emulator) -> None:
+    with pytest.raises(ConfigError, match="trigger_mode 7"):
+        connect(emu, trigger_mode=7)
+    with connect(emu, range_m=1e-3, data_port=emu.data_port) as sensor:
+        assert sensor.limits.range_m == 1e-3
+        with pytest.raises(DriverError, match="start before configure"):
+            sensor.start()
+        with pytest.raises(DriverError, match="read before start"):
+            sensor.read(0.1)
+        settings = SensorSettings(rate_hz=3906.25, range_m=1e-3)
+        sensor.configure(settings)
+        sensor.start()
+        with pytest.raises(DriverError, match="already streaming"):
+            sensor.start()
+        with pytest.raises(DriverError, match="configure while streaming"):
+            sensor.configure(settings)
+        collect(sensor, 10)
+        time.sleep(0.05)
+        sensor.stop()
+        rest = sensor.read(0.1)  # what came before the stop
+        assert len(rest) > 0
+        empty = sensor.read(0.1)
+        assert len(empty) == 0 and empty.first_index == rest.first_index + len(rest)
+    sensor.close()  # twice is fine
+
+
+def test_nobody_listening_is_one_driver_error() -> None:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    with pytest.raises(DriverError, match=rf"capaNCDT 6200 at 127.0.0.1:{port}: cannot connect"):
+        CapaNCDT6200("127.0.0.1", command_port=port, timeout_s=0.5)
+
+
+def test_the_emulator_answers_like_the_controller(emu: CapaNCDT6200Emulator) -> None:
+    with socket.create_connection(("127.0.0.1", emu.command_port), timeout=1.0) as conn:
+        for sent, expected in [
+            (b"$STI1200\r\n", b"$STI1200,1280OK\r\n"),
+            (b"noise$AVN9\r\n", b"$AVN9$WRONG PARAMETER\r\n"),
+            (b"$XYZ\r", b"$XYZ$UNKNOWN COMMAND\r\n"),
+            (b"$CHS\n", b"$CHS1,0,0,0OK\r\n"),
+            (b"$MRA\r\n", b"$MRA2000,0,0,0OK\r\n"),
+            (b"$TRG?\r\n", b"$TRG?0OK\r\n"),
+        ]:
+            conn.sendall(sent)
+            reply = b""
+            while not reply.endswith(b"\r\n"):
+                reply += conn.recv(100)
+            assert reply == expected
