@@ -8,13 +8,11 @@ resizable, or fixed-size and overwritable.
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
 
-from drivers.errors import ConfigError
 from labrig.config import to_toml
 from labrig.recording import layout
 from labrig.recording.provenance import Provenance
@@ -23,6 +21,7 @@ from labrig.recording.tree import write_tree
 
 
 def init_root(file: h5py.File, provenance: Provenance, created: str) -> None:
+    """The root of a new file, with its (empty) run index."""
     a = file.attrs
     a["NX_class"] = "NXroot"
     a["labrig_format"] = layout.FORMAT_NAME
@@ -31,27 +30,27 @@ def init_root(file: h5py.File, provenance: Provenance, created: str) -> None:
     a["file_time"] = created
     a["HDF5_Version"] = h5py.version.hdf5_version
     a["h5py_version"] = h5py.version.version
-
-
-def check_root(file: h5py.File, path: Path) -> None:
-    """Refuse to append to a file that is not a labrig recording of this very format."""
-    found = file.attrs.get("labrig_format")
-    if found is None or _text(found) != layout.FORMAT_NAME:
-        raise ConfigError(f"{path}: not a labrig recording; cannot append a session to it")
-    version = _text(file.attrs.get("labrig_format_version", "?"))
-    if version != layout.FORMAT_VERSION:
-        raise ConfigError(
-            f"{path}: labrig format {version}; this labrig writes {layout.FORMAT_VERSION}: "
-            "record to a new file"
-        )
+    index = file.create_group(layout.RUN_INDEX)
+    index.attrs["description"] = (
+        "every run of the file, by object reference, in the order recorded: a way to the "
+        "runs that does not depend on the session group"
+    )
+    rows = layout.TABLE_CHUNK_ROWS
+    _series(index, "run", h5py.ref_dtype, rows, layout.NO_UNITS, "the run group")
+    name = h5py.string_dtype("utf-8", layout.RUN_NAME_BYTES)
+    _series(index, "name", name, rows, layout.NO_UNITS, "session/run name of the run")
 
 
 def new_session(file: h5py.File, started: str) -> str:
-    numbers = [n for k in file if (n := layout.number_of(k, layout.SESSION_PREFIX)) is not None]
-    name = layout.session_name(max(numbers, default=0) + 1)
+    """The file's session group, its `default` set ahead to the first run.
+
+    Set now, so that laying out a run never modifies an attribute of an existing object.
+    """
+    name = layout.session_name(1)
     session = file.create_group(name)
     session.attrs["NX_class"] = "NXentry"
     session.attrs["start_time"] = started
+    session.attrs["default"] = layout.run_name(1)
     file.attrs["default"] = name
     return name
 
@@ -69,22 +68,24 @@ def new_run(
     _text_dataset(run, layout.END_STATE, layout.INCOMPLETE, layout.END_STATE_BYTES)
     _text_dataset(run, layout.END_TIME, "", layout.END_TIME_BYTES)
 
-    write_tree(run.create_group(layout.PARAMETERS), setup.parameters)
-    rig = run.create_group(layout.RIG_CONFIG)
+    write_tree(run.create_group(layout.PARAMETERS, track_order=True), setup.parameters)
+    rig = run.create_group(layout.RIG_CONFIG, track_order=True)
     write_tree(rig, dataclasses.asdict(setup.rig))
     rig.attrs["source_text"] = to_toml(setup.rig)
-    sequence = run.create_group(layout.SEQUENCE)
+    sequence = run.create_group(layout.SEQUENCE, track_order=True)
     write_tree(sequence, setup.sequence)
     sequence.attrs["source_text"] = setup.sequence_text
     if setup.simulation is not None:
         sim = run.create_group(layout.SIMULATION)
         sim.attrs["NX_class"] = "NXcollection"
         sim.attrs["seed"] = setup.simulation.seed
-        write_tree(sim.create_group(layout.PHYSICS), setup.simulation.physics)
+        write_tree(sim.create_group(layout.PHYSICS, track_order=True), setup.simulation.physics)
     devices = run.create_group(layout.DEVICES)
     devices.attrs["NX_class"] = "NXcollection"
     for i, device in enumerate(setup.devices):
-        write_tree(devices.create_group(f"device_{i}"), dataclasses.asdict(device))
+        write_tree(
+            devices.create_group(f"device_{i}", track_order=True), dataclasses.asdict(device)
+        )
 
     if setup.drive is not None:
         for channel in setup.drive.channels:
@@ -96,7 +97,6 @@ def new_run(
     default = _default_plot(setup)
     if default is not None:
         a["default"] = default
-    session.attrs["default"] = name
     return run
 
 
@@ -193,7 +193,3 @@ def _text_dataset(group: h5py.Group, name: str, text: str, size: int) -> None:
     """A scalar fixed-length string: overwritable in SWMR mode, unlike an attribute."""
     ds = group.create_dataset(name, data=text.encode(), dtype=h5py.string_dtype("utf-8", size))
     ds.attrs["units"] = layout.NO_UNITS
-
-
-def _text(value: Any) -> str:
-    return value.decode() if isinstance(value, bytes) else str(value)

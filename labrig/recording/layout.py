@@ -23,6 +23,11 @@ BLOCKS = "blocks"  # subgroup of a sensor group: one row per received SampleBloc
 PARAMETERS, RIG_CONFIG, SEQUENCE = "parameters", "rig_config", "sequence"
 SIMULATION, PHYSICS, DEVICES = "simulation", "physics", "devices"
 END_STATE, END_TIME = "end_state", "end_time"
+# A second way to every run, by object reference, appended to in SWMR mode once the run is
+# laid out; the reader falls back to it if a crash while laying out a later run left the
+# session group unreadable (see docs/hdf5-format.md, "Crashes").
+RUN_INDEX = "run_index"
+RUN_NAME_BYTES = 64
 
 # The end state a run has until the writer finishes it: what a crashed run keeps.
 INCOMPLETE = "incomplete"

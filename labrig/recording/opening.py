@@ -8,8 +8,11 @@ instead the superblock's "open for writing" flags keep a second writer out (see 
 from __future__ import annotations
 
 import enum
+import os
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import h5py
 
@@ -20,6 +23,8 @@ from labrig.recording.superblock import ClearedView, Superblock, read_superblock
 # How long a reader waits for a writer to finish laying out a new run (its only moments
 # without SWMR) before it takes the file for one whose writer died in them.
 LAYOUT_WAIT_S = 1.0
+
+T = TypeVar("T")
 
 
 class FileState(enum.Enum):
@@ -52,33 +57,39 @@ def open_for_reading(path: Path) -> tuple[h5py.File, FileState]:
             raise ConfigError(f"{path}: damaged or truncated HDF5 file ({one_line(exc)})") from None
 
 
-def create_for_writing(path: Path) -> h5py.File:
-    """A new file; refuses, without touching it, a file that exists."""
+def create_for_writing(path: Path, lay_out: Callable[[h5py.File], T]) -> tuple[h5py.File, T]:
+    """A new file, laid out by ``lay_out`` and reopened for writing; never replaces a file.
+
+    The file is laid out under a temporary name and appears under ``path`` only when
+    complete and closed, so a file at ``path`` is always a readable labrig file.
+    """
+    if path.exists():
+        raise ConfigError(_EXISTS.format(path))
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.part")
     try:
-        return h5py.File(path, "x", libver=LIBVER, locking=False)
-    except FileExistsError:
-        raise ConfigError(
-            f"{path}: file exists; choose a new file name, or append a session to it"
-        ) from None
+        with h5py.File(temporary, "w", libver=LIBVER, locking=False) as file:
+            result = lay_out(file)
+        _publish(temporary, path)
     except OSError as exc:
-        if path.exists():
-            raise ConfigError(
-                f"{path}: file exists; choose a new file name, or append a session to it"
-            ) from None
         raise ConfigError(f"{path}: cannot create the file ({one_line(exc)})") from None
+    finally:
+        temporary.unlink(missing_ok=True)
+    return reopen_for_writing(path, ConfigError), result
 
 
-def open_for_appending(path: Path) -> h5py.File:
-    """An existing file, for a new session; refuses a file another writer has open."""
-    if not path.exists():
-        raise ConfigError(f"{path}: no such file to append a session to")
-    block = _superblock(path)
-    if block.open_for_writing:
-        raise ConfigError(
-            f"{path}: the file is open for writing by another program, or its writer stopped "
-            "without closing it; record to a new file (this one can still be read)"
-        )
-    return reopen_for_writing(path, ConfigError)
+_EXISTS = "{}: file exists; labrig never overwrites a recording: choose a new file name"
+
+
+def _publish(temporary: Path, path: Path) -> None:
+    """Give ``temporary`` the name ``path``, unless a file of that name appeared meanwhile."""
+    try:
+        os.link(temporary, path)  # unlike a rename, fails if ``path`` exists
+    except FileExistsError:
+        raise ConfigError(_EXISTS.format(path)) from None
+    except OSError:  # a file system without hard links
+        if path.exists():
+            raise ConfigError(_EXISTS.format(path)) from None
+        temporary.rename(path)
 
 
 def reopen_for_writing(path: Path, error: type[LabrigError] = LabrigError) -> h5py.File:

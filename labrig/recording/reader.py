@@ -7,6 +7,7 @@ Any file it cannot read gives a one-line `ConfigError`, never a traceback.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from collections.abc import Iterator
@@ -65,13 +66,16 @@ class Recording:
                 f"({layout.FORMAT_MAJOR}.x); open it with a newer labrig"
             )
         self.format_version = version
+        with _reading(path, "/"):
+            groups = _run_groups(file)
         sessions: list[Session] = []
         runs: list[Run] = []
-        with _reading(path, "/"):
-            for name in _numbered(file, layout.SESSION_PREFIX):
-                session = Session(self, file[name], len(runs))
-                sessions.append(session)
-                runs.extend(session.runs)
+        for (session_name, start_time), names in groups.items():
+            session_runs = [
+                Run(self, group, name, len(runs) + i) for i, (name, group) in enumerate(names, 1)
+            ]
+            sessions.append(Session(session_name, start_time, tuple(session_runs)))
+            runs.extend(session_runs)
         self.sessions: tuple[Session, ...] = tuple(sessions)
         self.runs: tuple[Run, ...] = tuple(runs)
 
@@ -102,23 +106,20 @@ class Recording:
         self.close()
 
 
+@dataclass(frozen=True)
 class Session:
-    def __init__(self, recording: Recording, group: h5py.Group, runs_before: int) -> None:
-        self.name: str = group.name.strip("/")
-        self.start_time = _text(group.attrs.get("start_time", ""))
-        names = _numbered(group, layout.RUN_PREFIX)
-        self.runs = tuple(
-            Run(recording, group[n], runs_before + i + 1) for i, n in enumerate(names)
-        )
+    name: str  # "session_0001"
+    start_time: str  # ISO 8601 UTC; "" if the session group is unreadable
+    runs: tuple[Run, ...]
 
 
 class Run:
     """One run. Metadata are read from attributes; arrays from datasets, on each access."""
 
-    def __init__(self, recording: Recording, group: h5py.Group, number: int) -> None:
+    def __init__(self, recording: Recording, group: h5py.Group, name: str, number: int) -> None:
         self.number = number
-        self.path: str = group.name  # "/session_0001/run_0001"
-        self.name = self.path.strip("/")
+        self.name = name  # "session_0001/run_0001"
+        self.path = "/" + name
         self._recording, self._group = recording, group
 
     # --- metadata ---------------------------------------------------------------------
@@ -401,6 +402,46 @@ class Stream:
 
     def _read(self, name: str) -> np.ndarray:
         return self._run.read(self._group[name], self.samples)
+
+
+def _run_groups(file: h5py.File) -> dict[tuple[str, str], list[tuple[str, h5py.Group]]]:
+    """Every readable run group by session (name, start time), in recording order.
+
+    Runs are found by name and, for any a damaged session group hides, through the run
+    index; a run that can be reached neither way (its layout never reached the disk) is left
+    out.
+    """
+    found: dict[str, h5py.Group] = {}
+    starts: dict[str, str] = {}
+    for session in _numbered(file, layout.SESSION_PREFIX):
+        try:
+            group = file[session]
+            starts[session] = _text(group.attrs.get("start_time", ""))
+            for run in _numbered(group, layout.RUN_PREFIX):
+                with contextlib.suppress(*_DAMAGE):
+                    found[f"{session}/{run}"] = group[run]
+        except _DAMAGE:  # a crash while laying out a run damaged it: see the index
+            continue
+    if layout.RUN_INDEX in file:
+        index = file[layout.RUN_INDEX]
+        if file.swmr_mode:
+            index["name"].refresh()
+            index["run"].refresh()
+        names, refs = index["name"][()], index["run"][()]
+        for name, ref in zip(names[: len(refs)], refs, strict=False):
+            key = _text(name)
+            if key not in found:
+                with contextlib.suppress(*_DAMAGE):
+                    found[key] = file[ref]
+    order = sorted(found, key=lambda k: [p.rpartition("_")[2].zfill(12) for p in k.split("/")])
+    grouped: dict[tuple[str, str], list[tuple[str, h5py.Group]]] = {}
+    for key in order:
+        session = key.split("/")[0]
+        grouped.setdefault((session, starts.get(session, "")), []).append((key, found[key]))
+    return grouped
+
+
+_DAMAGE = (OSError, KeyError, RuntimeError, ValueError)
 
 
 def _numbered(group: h5py.Group, prefix: str) -> list[str]:

@@ -19,12 +19,13 @@ _SCALARS = (bool, int, float, str)
 
 
 def write_tree(group: h5py.Group, tree: Mapping[str, Any]) -> None:
+    """Write ``tree`` into ``group``, made with ``track_order=True`` to keep the key order."""
     group.attrs["NX_class"] = NX_COLLECTION
     for key, value in tree.items():
         if value is None:  # TOML has no null: an unset key is simply absent
             continue
         if isinstance(value, Mapping) and "/" not in key and key not in (".", ""):
-            write_tree(group.create_group(key), value)
+            write_tree(group.create_group(key, track_order=True), value)
         else:
             group.attrs[key] = _attribute(value)
 

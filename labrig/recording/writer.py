@@ -11,7 +11,7 @@ that delivers many small blocks costs one HDF5 write per dataset per flush, not 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
@@ -24,13 +24,8 @@ from drivers.errors import LabrigError
 from drivers.types import SampleBlock
 from labrig.analysis.steps import StepSummary
 from labrig.recording import layout
-from labrig.recording.create import check_root, init_root, new_run, new_session
-from labrig.recording.opening import (
-    create_for_writing,
-    one_line,
-    open_for_appending,
-    reopen_for_writing,
-)
+from labrig.recording.create import init_root, new_run, new_session
+from labrig.recording.opening import create_for_writing, one_line, reopen_for_writing
 from labrig.recording.provenance import Provenance, utc_now
 from labrig.recording.spec import RunSetup, StreamSetup
 
@@ -42,18 +37,17 @@ FLUSH_INTERVAL_S = 0.5
 
 
 class Recorder:
-    """One session of runs in one HDF5 file: a new file, or a session appended to one.
+    """One session of runs in one new HDF5 file.
 
-    Never overwrites: a new file that exists, or a file that is not a labrig recording of
-    this format, is refused with a one-line `ConfigError`. I/O failures while recording are
-    `LabrigError`s naming the file.
+    A file that exists is refused with a one-line `ConfigError`, never overwritten nor
+    appended to: appending would rewrite the file's root outside SWMR, where a crash could
+    take every earlier session with it. I/O failures while recording are `LabrigError`s.
     """
 
     def __init__(
         self,
         path: Path | str,
         *,
-        append: bool = False,
         operator: str = "",
         provenance: Provenance | None = None,
         flush_interval_s: float = FLUSH_INTERVAL_S,
@@ -62,14 +56,9 @@ class Recorder:
         self.provenance = provenance or Provenance.current(operator)
         self._flush_interval_s = flush_interval_s
         started = utc_now()
-        file = open_for_appending(self.path) if append else create_for_writing(self.path)
+        file, self.session = create_for_writing(self.path, self._lay_out(started))
         try:
             with _io_errors(self.path):
-                if append:
-                    check_root(file, self.path)
-                else:
-                    init_root(file, self.provenance, started)
-                self.session = new_session(file, started)
                 file.swmr_mode = True
         except BaseException:
             file.close()
@@ -77,6 +66,13 @@ class Recorder:
         self._file: h5py.File | None = file
         self._runs = 0
         self._run: RunWriter | None = None
+
+    def _lay_out(self, started: str) -> Callable[[h5py.File], str]:
+        def lay_out(file: h5py.File) -> str:
+            init_root(file, self.provenance, started)
+            return new_session(file, started)
+
+        return lay_out
 
     def start_run(self, setup: RunSetup) -> RunWriter:
         """Lay out the next run of the session and return its writer; the file is SWMR after."""
@@ -95,6 +91,7 @@ class Recorder:
                     file[self.session].pop(layout.run_name(number), None)  # no half a run
                     raise
                 file.swmr_mode = True
+                _index(file, group)
         except BaseException:
             file.close()
             raise
@@ -314,6 +311,16 @@ class _Stream:
                 series.write()
         for series in self.block_columns.values():
             series.write()
+
+
+def _index(file: h5py.File, run: h5py.Group) -> None:
+    """Add a laid-out run to the run index: an append, safe in SWMR mode."""
+    index = file[layout.RUN_INDEX]
+    for key, value in (("run", run.ref), ("name", run.name.strip("/").encode())):
+        series = _Series(index[key])
+        series.add(np.array([value], dtype=index[key].dtype))
+        series.write()
+    file.flush()
 
 
 def _write_steps(group: h5py.Group, steps: StepSummary) -> None:
