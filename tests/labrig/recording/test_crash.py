@@ -1,0 +1,114 @@
+"""A writer killed with SIGKILL at any moment leaves a file that opens and holds every flushed
+sample; its unfinished run reads "incomplete"."""
+
+from __future__ import annotations
+
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import labrig.recording
+import labrig.recording.opening
+from labrig.recording import FileState
+from tests.labrig.recording import example
+
+REPO = Path(__file__).resolve().parents[3]
+TRIALS = 10
+TIMEOUT_S = 60.0  # only a guard against a hung test, never a measurement
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL is POSIX")
+
+
+def _writer(mode: str, path: Path, out: Path) -> subprocess.Popen[bytes]:
+    command = [sys.executable, "-m", "tests.labrig.recording.writer_process", mode, str(path)]
+    with out.open("wb") as fh:
+        return subprocess.Popen(command, stdout=fh, cwd=REPO)
+
+
+def _lines(out: Path) -> list[list[str]]:
+    """Complete lines only: the writer may die in the middle of printing one."""
+    text = out.read_text()
+    return [line.split() for line in text.split("\n")[:-1]]
+
+
+def _kill_when(procs: list[tuple[subprocess.Popen[bytes], Path, float]], word: str) -> None:
+    """SIGKILL each process ``delay`` seconds after it printed a line starting with ``word``."""
+    seen: dict[int, float] = {}
+    deadline = time.monotonic() + TIMEOUT_S
+    while len(seen) < len(procs) or any(p.poll() is None for p, _, _ in procs):
+        assert time.monotonic() < deadline, "a writer never got going"
+        for i, (proc, out, delay) in enumerate(procs):
+            if proc.poll() is not None:
+                continue
+            if i not in seen and any(line[:1] == [word] for line in _lines(out)):
+                seen[i] = time.monotonic()
+            if i in seen and time.monotonic() >= seen[i] + delay:
+                proc.send_signal(signal.SIGKILL)
+                proc.wait()
+        time.sleep(0.002)
+    for proc, _, _ in procs:
+        assert proc.returncode == -signal.SIGKILL
+
+
+def _check_holds_what_was_flushed(path: Path, out: Path) -> FileState:
+    flushed: dict[str, tuple[int, int]] = {}
+    finished: set[str] = set()
+    for line in _lines(out):
+        if line[0] == "flushed":
+            flushed[line[1]] = (int(line[2]), int(line[3]))
+        elif line[0] == "finish":
+            finished.add(line[1])
+    with labrig.recording.open(path) as rec:
+        runs = {run.path: run for run in rec.runs}
+        assert set(flushed) <= set(runs), f"{path}: runs lost"
+        for name, run in runs.items():
+            drive_n, sensor_n = flushed.get(name, (0, 0))
+            drive, stream = run.drive, run.streams["rotor"]
+            assert drive is not None
+            assert drive.samples >= drive_n, f"{name}: drive samples lost"
+            assert stream.samples >= sensor_n, f"{name}: sensor samples lost"
+            np.testing.assert_array_equal(drive.daq_v("ao0"), example.drive_v(0, drive.samples)[0])
+            index = np.arange(stream.samples)
+            np.testing.assert_array_equal(stream.displacement_m, example.displacement_m(index))
+            np.testing.assert_array_equal(stream.status, example.status(index))
+            assert (
+                run.end_state == "complete"
+                if name in finished
+                else run.end_state
+                in (
+                    "complete",  # finished, killed before it could say so
+                    "incomplete",
+                )
+            )
+        return rec.state
+
+
+@pytest.fixture(autouse=True)
+def _no_wait_for_dead_writers(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The reader waits this long for a live writer to finish laying out a run; these are dead.
+    monkeypatch.setattr(labrig.recording.opening, "LAYOUT_WAIT_S", 0.05)
+
+
+def test_sigkill_at_random_moments_keeps_every_flushed_sample(tmp_path: Path) -> None:
+    rng = random.Random(918)
+    procs = []
+    for i in range(TRIALS):
+        path, out = tmp_path / f"kill{i}.h5", tmp_path / f"kill{i}.out"
+        procs.append((_writer("stream", path, out), out, rng.uniform(0.0, 0.8), path))
+    _kill_when([(p, out, delay) for p, out, delay, _ in procs], "ready")
+    for _, out, _, path in procs:
+        _check_holds_what_was_flushed(path, out)
+
+
+def test_sigkill_while_laying_out_a_run_keeps_the_runs_before(tmp_path: Path) -> None:
+    path, out = tmp_path / "layout.h5", tmp_path / "layout.out"
+    _kill_when([(_writer("hang-in-layout", path, out), out, 0.0)], "in")
+    assert _check_holds_what_was_flushed(path, out) is FileState.RECOVERED
+    with labrig.recording.open(path) as rec:
+        assert [r.end_state for r in rec.runs] == ["complete"]  # the half-laid-out run is absent
