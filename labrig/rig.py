@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drivers.errors import ConfigError, LimitError
+from drivers.guard import GuardedOutput, SpaLimits
 from drivers.interfaces import Amplifier, AnalogOutput, DisplacementSensor
 from drivers.types import AmplifierSpec
 from labrig.config import RigConfig
@@ -62,6 +63,12 @@ def amplifier_spec(config: RigConfig) -> AmplifierSpec:
     )
 
 
+def guarded(output: AnalogOutput, config: RigConfig) -> GuardedOutput:
+    """``output`` behind the SPA/amplifier guard of drivers.guard."""
+    spa = SpaLimits(config.spa.min_v, config.spa.max_v)
+    return GuardedOutput(output, amplifier_spec(config), spa, config.daq.drive_channels)
+
+
 def build_rig(config: RigConfig) -> Rig:
     """Connect to (or simulate) every device of ``config``."""
     backends = (config.daq.backend, config.amplifier.backend, config.sensor.backend)
@@ -93,7 +100,7 @@ def build_rig(config: RigConfig) -> Rig:
     )
     return Rig(
         config,
-        SimAnalogOutput(bench, config.daq.device),
+        guarded(SimAnalogOutput(bench, config.daq.device), config),
         SimAmplifier(bench),
         SimSensor(bench, s.model, sync_on_ao=s.sync == "ao-start-trigger"),
         bench,

@@ -1,0 +1,63 @@
+"""The guard below every caller: SPA limits, amplifier range and current, across blocks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drivers import AmplifierSpec, LimitError, OutputMode, OutputSetup
+from drivers.guard import GuardedOutput, SpaLimits
+from tests.doubles import MemoryOutput
+
+RATE_HZ = 1e6
+# 20 V/V, 0..200 V out, 0.2 A into 10 nF: edges up to 2e7 V/s = 20 V per µs at the SPA
+SPEC = AmplifierSpec(20.0, -10.0, 10.0, 0.0, 200.0, 0.2, 0.05, 10e-9, 2e5)
+
+
+def guarded() -> tuple[GuardedOutput, MemoryOutput]:
+    inner = MemoryOutput()
+    guard = GuardedOutput(inner, SPEC, SpaLimits(-20.0, 150.0), drive_channels=("ao0",))
+    guard.configure(OutputSetup(("ao0", "ao1"), RATE_HZ, OutputMode.FINITE, 100))
+    return guard, inner
+
+
+def ramp(start_v: float, stop_v: float, n: int) -> np.ndarray:
+    drive = np.linspace(start_v, stop_v, n)
+    return np.stack([drive, np.zeros(n)])  # ao1 drives nothing: not guarded
+
+
+def test_within_limits_passes_through() -> None:
+    guard, inner = guarded()
+    guard.write(ramp(0.0, 7.0, 50))  # 140 V at the SPA, 2.9 V/µs
+    guard.start()
+    guard.wait_until_done(1.0)
+    assert inner.emitted[0][0, -1] == 7.0
+
+
+def test_spa_limit_refuses_and_writes_nothing() -> None:
+    guard, inner = guarded()
+    with pytest.raises(LimitError, match=r"152 V at the SPA is outside \[0, 150\] V"):
+        guard.write(ramp(0.0, 7.6, 50))
+    guard.start()
+    guard.wait_until_done(1.0)
+    assert inner.emitted == []
+
+
+def test_amplifier_floor_refuses_negative_volts() -> None:
+    guard, _ = guarded()
+    with pytest.raises(LimitError, match=r"-10 V at the SPA"):
+        guard.write(ramp(0.0, -0.5, 50))
+
+
+def test_a_step_across_two_blocks_is_an_edge_too() -> None:
+    guard, _ = guarded()
+    guard.write(ramp(0.0, 5.0, 500))  # 100 V, slow
+    with pytest.raises(LimitError, match=r"needs 0\.5 A .* over the 0\.2 A limit"):
+        guard.write(ramp(2.5, 0.0, 50))  # 100 -> 50 V in 1 µs, then down: 5e7 V/s
+
+
+def test_after_the_ramp_to_zero_the_next_block_starts_from_zero() -> None:
+    guard, _ = guarded()
+    guard.write(ramp(0.0, 5.0, 500))
+    guard.drive_idle(max_slew_v_per_s=1e5)
+    guard.write(ramp(0.0, 1.0, 100))  # from 0 V: fine although the last write ended at 100 V
