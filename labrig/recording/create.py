@@ -8,11 +8,13 @@ resizable, or fixed-size and overwritable.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
 
+from drivers.errors import ConfigError
 from labrig.config import to_toml
 from labrig.recording import layout
 from labrig.recording.provenance import Provenance
@@ -41,18 +43,37 @@ def init_root(file: h5py.File, provenance: Provenance, created: str) -> None:
     _series(index, "name", name, rows, layout.NO_UNITS, "session/run name of the run")
 
 
-def new_session(file: h5py.File, started: str) -> str:
-    """The file's session group, its `default` set ahead to the first run.
+def check_root(file: h5py.File, path: Path) -> None:
+    """Refuse to append to a file that is not a labrig recording of this very format."""
+    if _text(file.attrs.get("labrig_format", "")) != layout.FORMAT_NAME:
+        raise ConfigError(f"{path}: not a labrig recording; cannot append a session to it")
+    version = _text(file.attrs.get("labrig_format_version", "?"))
+    if version != layout.FORMAT_VERSION or layout.RUN_INDEX not in file:
+        raise ConfigError(
+            f"{path}: labrig format {version}; this labrig appends only to format "
+            f"{layout.FORMAT_VERSION}: record to a new file"
+        )
 
-    Set now, so that laying out a run never modifies an attribute of an existing object.
+
+def new_session(file: h5py.File, started: str) -> str:
+    """The next session group, its `default` set ahead to its first run.
+
+    The defaults are set when their group is made (the root's to the first session), so that
+    laying out a run or a session adds one link and modifies no existing attribute.
     """
-    name = layout.session_name(1)
+    numbers = [n for k in file if (n := layout.number_of(k, layout.SESSION_PREFIX)) is not None]
+    name = layout.session_name(max(numbers, default=0) + 1)
     session = file.create_group(name)
     session.attrs["NX_class"] = "NXentry"
     session.attrs["start_time"] = started
     session.attrs["default"] = layout.run_name(1)
-    file.attrs["default"] = name
+    if "default" not in file.attrs:
+        file.attrs["default"] = name
     return name
+
+
+def _text(value: Any) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
 
 
 def new_run(

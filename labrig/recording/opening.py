@@ -77,7 +77,7 @@ def create_for_writing(path: Path, lay_out: Callable[[h5py.File], T]) -> tuple[h
     return reopen_for_writing(path, ConfigError), result
 
 
-_EXISTS = "{}: file exists; labrig never overwrites a recording: choose a new file name"
+_EXISTS = "{}: file exists; labrig never overwrites a recording: choose a new name, or append"
 
 
 def _publish(temporary: Path, path: Path) -> None:
@@ -90,6 +90,18 @@ def _publish(temporary: Path, path: Path) -> None:
         if path.exists():
             raise ConfigError(_EXISTS.format(path)) from None
         temporary.rename(path)
+
+
+def open_for_appending(path: Path) -> h5py.File:
+    """An existing file, for a new session; refuses a file another writer has open."""
+    if not path.exists():
+        raise ConfigError(f"{path}: no such file to append a session to")
+    if _superblock(path).open_for_writing:
+        raise ConfigError(
+            f"{path}: the file is open for writing by another program, or its writer stopped "
+            "without closing it; record to a new file (this one can still be read)"
+        )
+    return reopen_for_writing(path, ConfigError)
 
 
 def reopen_for_writing(path: Path, error: type[LabrigError] = LabrigError) -> h5py.File:

@@ -24,8 +24,13 @@ from drivers.errors import LabrigError
 from drivers.types import SampleBlock
 from labrig.analysis.steps import StepSummary
 from labrig.recording import layout
-from labrig.recording.create import init_root, new_run, new_session
-from labrig.recording.opening import create_for_writing, one_line, reopen_for_writing
+from labrig.recording.create import check_root, init_root, new_run, new_session
+from labrig.recording.opening import (
+    create_for_writing,
+    one_line,
+    open_for_appending,
+    reopen_for_writing,
+)
 from labrig.recording.provenance import Provenance, utc_now
 from labrig.recording.spec import RunSetup, StreamSetup
 
@@ -37,17 +42,18 @@ FLUSH_INTERVAL_S = 0.5
 
 
 class Recorder:
-    """One session of runs in one new HDF5 file.
+    """One session of runs: in a new HDF5 file, or appended to a labrig file (``append``).
 
-    A file that exists is refused with a one-line `ConfigError`, never overwritten nor
-    appended to: appending would rewrite the file's root outside SWMR, where a crash could
-    take every earlier session with it. I/O failures while recording are `LabrigError`s.
+    Never overwrites: without ``append`` a file that exists is refused with a one-line
+    `ConfigError`, as is appending to a file that is not a labrig recording of this format
+    or that another writer has open. I/O failures while recording are `LabrigError`s.
     """
 
     def __init__(
         self,
         path: Path | str,
         *,
+        append: bool = False,
         operator: str = "",
         provenance: Provenance | None = None,
         flush_interval_s: float = FLUSH_INTERVAL_S,
@@ -56,9 +62,15 @@ class Recorder:
         self.provenance = provenance or Provenance.current(operator)
         self._flush_interval_s = flush_interval_s
         started = utc_now()
-        file, self.session = create_for_writing(self.path, self._lay_out(started))
+        if append:
+            file = open_for_appending(self.path)
+        else:
+            file, self.session = create_for_writing(self.path, self._lay_out(started))
         try:
             with _io_errors(self.path):
+                if append:
+                    check_root(file, self.path)
+                    self.session = new_session(file, started)
                 file.swmr_mode = True
         except BaseException:
             file.close()

@@ -16,12 +16,13 @@ def record(
     setups: list[RunSetup] | None = None,
     *,
     blocks: int = 3,
+    append: bool = False,
     gap_after_block: int | None = 1,
 ) -> None:
     """Record one session: each run gets ``blocks`` 0.1 s blocks, a gap, steps, "complete"."""
     drive_n = int(example.DRIVE_RATE_HZ * example.BLOCK_S)
     sensor_n = int(example.SENSOR_RATE_HZ * example.BLOCK_S)
-    with Recorder(path, provenance=PROVENANCE) as recorder:
+    with Recorder(path, append=append, provenance=PROVENANCE) as recorder:
         for setup in setups or [example.setup()]:
             with recorder.start_run(setup) as run:
                 channels = len(setup.drive.channels) if setup.drive else 0

@@ -95,12 +95,15 @@ def _no_wait_for_dead_writers(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(labrig.recording.opening, "LAYOUT_WAIT_S", 0.05)
 
 
-def test_sigkill_at_random_moments_keeps_every_flushed_sample(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("mode", "trials"), [("stream", TRIALS), ("append", 4)])
+def test_sigkill_at_random_moments_keeps_every_flushed_sample(
+    tmp_path: Path, mode: str, trials: int
+) -> None:
     rng = random.Random(918)
     procs = []
-    for i in range(TRIALS):
+    for i in range(trials):
         path, out = tmp_path / f"kill{i}.h5", tmp_path / f"kill{i}.out"
-        procs.append((_writer("stream", path, out), out, rng.uniform(0.0, 0.8), path))
+        procs.append((_writer(mode, path, out), out, rng.uniform(0.0, 0.8), path))
     _kill_when([(p, out, delay) for p, out, delay, _ in procs], "ready")
     for _, out, _, path in procs:
         _check_holds_what_was_flushed(path, out)

@@ -30,6 +30,19 @@ def test_an_existing_file_is_refused_and_left_as_it_was(recorded: Callable[..., 
     assert not list(path.parent.glob(".*.part"))  # no temporary left behind
 
 
+def test_appending_is_refused_to_other_files(tmp_path: Path, recorded: Callable[..., Path]) -> None:
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f["x"] = [1, 2, 3]
+    with pytest.raises(ConfigError, match="not a labrig recording; cannot append"):
+        Recorder(other, append=True)
+    with pytest.raises(ConfigError, match="no such file to append"):
+        Recorder(tmp_path / "missing.h5", append=True)
+    path = recorded()
+    with Recorder(path, append=True), pytest.raises(ConfigError, match="open for writing"):
+        Recorder(path, append=True)  # a second writer, while the first has it open
+
+
 def test_a_new_file_in_a_missing_folder_is_one_line(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="cannot create the file"):
         Recorder(tmp_path / "no" / "such" / "folder.h5")

@@ -115,6 +115,20 @@ def test_runs_are_numbered_in_recording_order(tmp_path: Path) -> None:
         assert rec.default_run is rec.run(3)
 
 
+def test_appended_sessions_continue_the_run_numbers(tmp_path: Path) -> None:
+    path = tmp_path / "sessions.h5"
+    record(path, [example.setup(amplitude_v=80.0), example.setup()])
+    record(path, [example.setup(amplitude_v=120.0)], append=True)
+    with labrig.recording.open(path) as rec:
+        assert [s.name for s in rec.sessions] == ["session_0001", "session_0002"]
+        assert [(r.number, r.name) for r in rec.runs] == [
+            (1, "session_0001/run_0001"),
+            (2, "session_0001/run_0002"),
+            (3, "session_0002/run_0001"),
+        ]
+        assert rec.run(3).parameters["amplitude_v"] == 120.0
+
+
 def test_run_left_by_an_exception_is_failed_with_the_reason(tmp_path: Path) -> None:
     path = tmp_path / "failed.h5"
     recorder = Recorder(path, provenance=PROVENANCE)

@@ -3,6 +3,7 @@
 ``stream FILE``: record runs of 1 s acquisition (0.1 s blocks) one after another, as fast as it
 can, until killed; print "ready", "start RUN", "flushed RUN DRIVE SENSOR" after every flush
 and "finish RUN", each line once its data is in the file.
+``append FILE``: the same, but each run in a session of its own, appended to the file.
 ``hang-in-layout FILE``: record one run, then stop for good in the middle of laying out the
 second (the only moments the file is open without SWMR) and print "in layout".
 """
@@ -43,6 +44,11 @@ def main(mode: str, path: Path) -> None:
     if mode == "stream":
         while True:
             record_run(recorder)
+    if mode == "append":
+        while True:
+            record_run(recorder)
+            recorder.close()
+            recorder = Recorder(path, append=True, operator="test")
     record_run(recorder)
     original = writer.new_run
 
