@@ -1,0 +1,291 @@
+"""The waveform editor: the drive's parameters, one period previewed at the SPA and at the
+DAQ with the amplifier's predicted output and current, and the preflight verdict.
+
+Rise, return and pause add up to the period: editing the pause sets the frequency, editing
+the frequency (or rise, or return) recomputes the pause. The verdict is computed elsewhere
+(`drive_check`, from the rig's preflight) and only shown here.
+"""
+
+from __future__ import annotations
+
+import html
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Signal
+from PySide6.QtWidgets import (
+    QComboBox,
+    QGridLayout,
+    QHBoxLayout,
+    QLabel,
+    QVBoxLayout,
+    QWidget,
+)
+
+from labrig.gui.drive_check import DrivePreview, Refusal
+from labrig.gui.fields import Bounds, NumberField
+from labrig.gui.plot_style import PALETTE, ScaledAxis, new_plot
+from labrig.sequence import DriveSpec
+
+OK_COLOUR, BAD_COLOUR = "#2ca02c", "#d62728"
+MAX_REFUSALS_SHOWN = 4
+
+
+class WaveformEditor(QWidget):
+    changed = Signal()  # any parameter changed (valid or not)
+    preview_point_changed = Signal(int)  # 0: the drive as edited, k: point k of the sweep
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.waveform = QComboBox()
+        self.waveform.addItem("power", "power")
+        self.waveform.addItem("saw-tooth", "sawtooth")
+        self.waveform.setToolTip(
+            "power: V0·(t/T1)^n during the rise T1, a linear return within Δt1, then 0 V "
+            "for the pause.\nsaw-tooth: a linear rise over the rise share of the period, a "
+            "linear return over the rest."
+        )
+        self.direction = QComboBox()
+        self.direction.addItems(["forward", "backward"])
+        self.amplitude = NumberField("amplitude V0", "V", Bounds(0, 1000))
+        self.frequency = NumberField("frequency", "Hz", Bounds(0, 1e6))
+        self.n = NumberField("base number n", "", Bounds(0, 100))
+        self.rise = NumberField("rise time T1", "ms", Bounds(0, 1e4), per_si=1e3)
+        self.return_ = NumberField("return time Δt1", "µs", Bounds(0, 1e7), per_si=1e6)
+        self.pause = NumberField("pause", "ms", Bounds(0, 1e4, low_inclusive=True), per_si=1e3)
+        self.rise_fraction = NumberField("rise share of the period", "", Bounds(0, 1))
+        self.fields = (
+            self.amplitude,
+            self.frequency,
+            self.n,
+            self.rise,
+            self.return_,
+            self.pause,
+            self.rise_fraction,
+        )
+        grid = QGridLayout()
+        grid.setHorizontalSpacing(6)
+        grid.setVerticalSpacing(3)
+        rows = (
+            ("Waveform", self.waveform, "", "Direction", self.direction, ""),
+            ("Amplitude", self.amplitude, "V", "Frequency", self.frequency, "Hz"),
+            ("Power n", self.n, "", "Rise T1", self.rise, "ms"),
+            ("Return Δt1", self.return_, "µs", "Pause", self.pause, "ms"),
+            ("Rise share", self.rise_fraction, "", "", None, ""),
+        )
+        for r, row in enumerate(rows):
+            for c in range(2):
+                label, widget, unit = row[3 * c : 3 * c + 3]
+                if widget is None:
+                    continue
+                grid.addWidget(QLabel(str(label)), r, 3 * c)
+                grid.addWidget(widget, r, 3 * c + 1)  # type: ignore[arg-type]
+                grid.addWidget(QLabel(str(unit)), r, 3 * c + 2)
+        grid.setColumnStretch(1, 1)
+        grid.setColumnStretch(4, 1)
+
+        self.preview_choice = QComboBox()
+        self.preview_choice.addItem("the drive as edited")
+        self.preview_choice.setToolTip("Which sequence point the preview shows")
+        choice_row = QHBoxLayout()
+        choice_row.addWidget(QLabel("Preview"))
+        choice_row.addWidget(self.preview_choice, 1)
+
+        self.daq_axis = ScaledAxis("right", 1.0 / 20.0)
+        self.daq_axis.setLabel("at the DAQ (V)")
+        self.voltage_plot = new_plot(
+            "one period", "time in the period (ms)", "at the SPA (V)", right=self.daq_axis
+        )
+        self.voltage_plot.addLegend(offset=(5, 5), labelTextSize="8pt")  # top left: flat there
+        self.asked_curve = self.voltage_plot.plot(pen=pg.mkPen(PALETTE[0], width=2), name="asked")
+        self.output_curve = self.voltage_plot.plot(
+            pen=pg.mkPen(PALETTE[1], width=1.5, style=pg.QtCore.Qt.PenStyle.DashLine),
+            name="amplifier output (predicted)",
+        )
+        self.current_plot = new_plot(
+            "current into the SPAs", "time in the period (ms)", "current (mA)"
+        )
+        self.current_curve = self.current_plot.plot(pen=pg.mkPen(PALETTE[2], width=1.5))
+        self.limit_lines = [
+            pg.InfiniteLine(angle=0, pen=pg.mkPen(BAD_COLOUR, style=pg.QtCore.Qt.PenStyle.DashLine))
+            for _ in range(2)
+        ]
+        for line in self.limit_lines:
+            self.current_plot.addItem(line)
+        self.current_plot.setXLink(self.voltage_plot)
+
+        self.figures = QLabel()
+        self.figures.setWordWrap(True)
+        self.verdict = QLabel()
+        self.verdict.setWordWrap(True)
+        self.verdict.setMinimumHeight(40)
+
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(4, 4, 4, 4)
+        layout.setSpacing(4)
+        layout.addLayout(grid)
+        layout.addLayout(choice_row)
+        layout.addWidget(self.voltage_plot, 3)
+        layout.addWidget(self.current_plot, 2)
+        self.current_plot.setMinimumHeight(120)
+        layout.addWidget(self.figures)
+        layout.addWidget(self.verdict)
+
+        self._linking = False
+        self.waveform.currentIndexChanged.connect(self._waveform_changed)
+        self.direction.currentIndexChanged.connect(self.changed)
+        for f in self.fields:
+            f.edited.connect(self.changed)
+        self.pause.textEdited.connect(self._pause_edited)
+        for f in (self.frequency, self.rise, self.return_):
+            f.textEdited.connect(self._period_edited)
+        self.preview_choice.currentIndexChanged.connect(self.preview_point_changed)
+        self.set_drive(DriveSpec())
+
+    # --- values ---------------------------------------------------------------------------
+
+    def set_drive(self, drive: DriveSpec) -> None:
+        self._linking = True
+        try:
+            self.waveform.setCurrentIndex(max(0, self.waveform.findData(drive.waveform)))
+            self.direction.setCurrentText(drive.direction)
+            self.amplitude.set_value_si(drive.amplitude_v)
+            self.frequency.set_value_si(drive.frequency_hz)
+            self.n.set_value_si(drive.n)
+            self.rise.set_value_si(drive.rise_s)
+            self.return_.set_value_si(drive.return_s)
+            self.rise_fraction.set_value_si(drive.rise_fraction)
+            self._update_pause()
+        finally:
+            self._linking = False
+        self._waveform_changed()
+
+    def errors(self) -> list[str]:
+        return [f.error for f in self.fields if f.error]
+
+    def drive(self) -> DriveSpec | None:
+        """The drive as edited, SI; None while a field has an error."""
+        if self.errors():
+            return None
+        values = {
+            "amplitude_v": self.amplitude,
+            "frequency_hz": self.frequency,
+            "n": self.n,
+            "rise_s": self.rise,
+            "return_s": self.return_,
+            "rise_fraction": self.rise_fraction,
+        }
+        si = {k: f.value_si() for k, f in values.items()}
+        defaults = DriveSpec()
+        return DriveSpec(
+            waveform=str(self.waveform.currentData()),
+            direction=self.direction.currentText(),
+            **{k: v if v is not None else getattr(defaults, k) for k, v in si.items()},
+        )
+
+    def set_editable(self, editable: bool) -> None:
+        for w in (self.waveform, self.direction, *self.fields):
+            w.setEnabled(editable)
+        if editable:
+            self._waveform_changed()
+
+    # --- the period: rise + return + pause ------------------------------------------------
+
+    def _waveform_changed(self) -> None:
+        power = self.waveform.currentData() == "power"
+        for f in (self.n, self.rise, self.return_, self.pause):
+            f.setEnabled(power and self.waveform.isEnabled())
+        self.rise_fraction.setEnabled(not power and self.waveform.isEnabled())
+        self.changed.emit()
+
+    def _update_pause(self) -> None:
+        f, rise, ret = self.frequency.value_si(), self.rise.value_si(), self.return_.value_si()
+        if f is not None and rise is not None and ret is not None:
+            self._linking = True
+            try:
+                self.pause.set_value_si(max(0.0, round(1.0 / f - rise - ret, 12)))
+            finally:
+                self._linking = False
+
+    def _period_edited(self) -> None:
+        if not self._linking:
+            self._update_pause()
+
+    def _pause_edited(self) -> None:
+        pause, rise, ret = self.pause.value_si(), self.rise.value_si(), self.return_.value_si()
+        if self._linking or pause is None or rise is None or ret is None:
+            return
+        self._linking = True
+        try:
+            self.frequency.setText(f"{1.0 / round(rise + ret + pause, 12):.9g}")
+        finally:
+            self._linking = False
+
+    # --- preview and verdict --------------------------------------------------------------
+
+    def set_preview_points(self, labels: list[str]) -> None:
+        """Sweep points the preview can show (labels "n=4", ...); keeps the choice if it can."""
+        current = self.preview_choice.currentIndex()
+        wanted = ["the drive as edited"] + [f"point {i}: {t}" for i, t in enumerate(labels, 1)]
+        if [self.preview_choice.itemText(i) for i in range(self.preview_choice.count())] == wanted:
+            return
+        self.preview_choice.blockSignals(True)
+        self.preview_choice.clear()
+        self.preview_choice.addItems(wanted)
+        self.preview_choice.setCurrentIndex(current if 0 <= current < len(wanted) else 0)
+        self.preview_choice.blockSignals(False)
+
+    def show_preview(
+        self, preview: DrivePreview | None, gain_v_per_v: float, peak_limit_a: float
+    ) -> None:
+        if preview is None:
+            for curve in (self.asked_curve, self.output_curve, self.current_curve):
+                curve.setData([], [])
+            self.figures.setText("")
+            return
+        t_ms = preview.time_s * 1e3
+        self.daq_axis.set_factor(1.0 / gain_v_per_v)
+        self.asked_curve.setData(t_ms, preview.spa_v)
+        self.output_curve.setData(t_ms, preview.output_v)
+        self.current_curve.setData(t_ms, preview.current_a * 1e3)
+        for line, sign in zip(self.limit_lines, (1, -1), strict=True):
+            line.setValue(sign * peak_limit_a * 1e3)
+        # Limits always in view; a current over them stretches the view to show by how much.
+        top_ma = 1e3 * max(1.25 * peak_limit_a, 1.1 * float(np.max(np.abs(preview.current_a))))
+        self.current_plot.setYRange(-top_ma, top_ma, padding=0)
+        p = preview.prediction
+        limited = (
+            f"; the current limit slows {p.slew_limited_samples} samples"
+            if p.slew_limited_samples
+            else ""
+        )
+        self.figures.setText(
+            f"Predicted: peak current <b>{p.peak_current_a * 1e3:.4g} mA</b>, "
+            f"RMS {p.rms_current_a * 1e3:.3g} mA, peak slew {p.peak_slew_v_per_s / 1e6:.3g} V/µs"
+            f"{limited}; DAQ {float(np.min(preview.daq_v)):.3g} … "
+            f"{float(np.max(preview.daq_v)):.3g} V"
+        )
+
+    def show_verdict(
+        self, *, errors: list[str], refusals: list[Refusal], points: int, provisional: bool
+    ) -> None:
+        def line(colour: str, text: str) -> str:
+            return f"<span style='color:{colour}'><b>{text}</b></span>"
+
+        if errors:
+            body = line(BAD_COLOUR, "✗ Cannot run: fix the input")
+            body += "".join(f"<br>• {html.escape(e)}" for e in errors[:MAX_REFUSALS_SHOWN])
+        elif refusals:
+            bad_points = len({r.point for r in refusals})
+            head = f"✗ Preflight refuses {bad_points} of {points} point{'s' * (points > 1)}"
+            body = line(BAD_COLOUR, head)
+            body += "".join(f"<br>• {html.escape(str(r))}" for r in refusals[:MAX_REFUSALS_SHOWN])
+            if len(refusals) > MAX_REFUSALS_SHOWN:
+                body += f"<br>… and {len(refusals) - MAX_REFUSALS_SHOWN} more"
+        else:
+            every = f"all {points} points" if points > 1 else "the drive"
+            body = line(OK_COLOUR, f"✓ Preflight passes: every limit holds for {every}")
+            if provisional:
+                body += "<br>Connect the rig to check the DAQ's own rate and resolution."
+        self.verdict.setText(body)
+        self.verdict.setToolTip("")

@@ -1,0 +1,707 @@
+"""The main window: the panels in docks, and the glue between them, the rig and a run.
+
+Left: the rig and the drive (with its preview and preflight verdict). Right: the sequence,
+its controls, progress and log. Centre: live plots, the results table and the file browser.
+The window owns the `RigSession`, checks the edited sequence with the rig's own preflight
+(debounced) and enables Run only when it passes, and starts runs on a `RunWorker`.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtGui import QAction, QCloseEvent, QKeySequence
+from PySide6.QtWidgets import (
+    QDockWidget,
+    QFileDialog,
+    QMainWindow,
+    QMessageBox,
+    QTabWidget,
+    QWidget,
+)
+
+from drivers.errors import ConfigError, LabrigError
+from labrig.cli.progress import describe
+from labrig.engine import PointResult
+from labrig.gui import drive_check
+from labrig.gui.bridge import LiveBatch, OperatorQuestion, PointStart, RunSignals
+from labrig.gui.browser import Browser
+from labrig.gui.engine_thread import RunOutcome, RunWorker
+from labrig.gui.live_plots import LivePlots
+from labrig.gui.operator_prompt import OperatorPrompt
+from labrig.gui.results import ResultsPanel
+from labrig.gui.rig_panel import Output, RigPanel
+from labrig.gui.rig_session import RigSession
+from labrig.gui.sequence_draft import Draft, compile_draft, load_draft, to_toml
+from labrig.gui.sequence_panel import SequencePanel
+from labrig.gui.settings import GuiSettings
+from labrig.gui.waveform_editor import WaveformEditor
+from labrig.sequence import Sequence, load_sequence
+
+RECHECK_DELAY_MS = 150  # typing pauses this long before the preflight runs again
+DEFAULT_SIZE = (1280, 800)
+
+
+def _amplifier_text(enabled: bool) -> str:
+    return "drive idle, amplifier enabled" if enabled else "amplifier disabled"
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+class MainWindow(QMainWindow):
+    run_done = Signal(object)  # RunOutcome, after the window has shown it
+    closed = Signal()  # the window accepted its close: rig released, settings saved
+
+    def __init__(
+        self,
+        settings: GuiSettings,
+        *,
+        realtime: bool = True,
+        output_dir: Path | None = None,
+        operator: str = "",
+    ) -> None:
+        super().__init__()
+        self.settings = settings
+        self.session = RigSession(realtime=realtime)
+        self.output_dir = output_dir or settings.path("output/dir") or Path("out")
+        self.operator = operator
+        self.workdir = Path(tempfile.mkdtemp(prefix="labrig-gui-"))
+        self.worker: RunWorker | None = None
+        self.sequence: Sequence | None = None  # the edited sequence, when it is valid
+        self.can_run = False
+        self.opened: tuple[Path, Draft] | None = None  # the sequence file and its draft
+        self._close_after_run = False
+        self._closed = False
+        self._prompt: OperatorPrompt | None = None
+        self._last_status = ""
+        self._progress = _Progress()
+        self.setWindowTitle("labrig — rotary piezo bench")
+
+        self.rig_panel = RigPanel()
+        self.editor = WaveformEditor()
+        self.sequence_panel = SequencePanel()
+        self.live = LivePlots()
+        self.results = ResultsPanel()
+        self.browser = Browser()
+        self.tabs = QTabWidget()
+        self.tabs.addTab(self.live, "Live")
+        self.tabs.addTab(self.results, "Results")
+        self.tabs.addTab(self.browser, "Recorded files")
+        self.setCentralWidget(self.tabs)
+        self.rig_dock = self._dock("Rig", self.rig_panel, Qt.DockWidgetArea.LeftDockWidgetArea)
+        self.drive_dock = self._dock(
+            "Drive (volts at the SPA)", self.editor, Qt.DockWidgetArea.LeftDockWidgetArea
+        )
+        self.sequence_dock = self._dock(
+            "Sequence", self.sequence_panel, Qt.DockWidgetArea.RightDockWidgetArea
+        )
+        self._menus()
+
+        self.signals = RunSignals(self)
+        self.signals.batch.connect(self._batch)
+        self.signals.point_started.connect(self._point_started)
+        self.signals.point_finished.connect(self._point_finished)
+        self.signals.status.connect(self._status)
+        self.signals.question.connect(self._question)
+
+        self.recheck_timer = QTimer(self, singleShot=True, interval=RECHECK_DELAY_MS)
+        self.recheck_timer.timeout.connect(self.recheck)
+        self.editor.changed.connect(self._edited)
+        self.editor.preview_point_changed.connect(self._edited)
+        self.sequence_panel.changed.connect(self._edited)
+        self.rig_panel.open_requested.connect(self._choose_rig)
+        self.rig_panel.default_requested.connect(lambda: self.load_rig(None, connect=True))
+        self.rig_panel.connect_requested.connect(self._connect_clicked)
+        self.sequence_panel.open_requested.connect(self._choose_sequence)
+        self.sequence_panel.save_requested.connect(self._save_sequence)
+        self.sequence_panel.run_requested.connect(self.start_run)
+        self.sequence_panel.pause_requested.connect(self.pause)
+        self.sequence_panel.resume_requested.connect(self.resume)
+        self.sequence_panel.abort_requested.connect(self.abort)
+        self.results.open_in_browser.connect(self.browse)
+        self.device_timer = QTimer(self, interval=500)
+        self.device_timer.timeout.connect(self._refresh_devices)
+        self.device_timer.start()
+
+        geometry, state = settings.layout()
+        self.resize(*DEFAULT_SIZE)
+        self.resizeDocks([self.rig_dock], [400], Qt.Orientation.Horizontal)
+        self.resizeDocks([self.sequence_dock], [330], Qt.Orientation.Horizontal)
+        self.resizeDocks([self.rig_dock, self.drive_dock], [190, 600], Qt.Orientation.Vertical)
+        if geometry is not None:
+            self.restoreGeometry(geometry)
+        if state is not None:
+            self.restoreState(state)
+        self._restore_draft()
+        self._show_rig()
+
+    def _dock(self, title: str, widget: QWidget, area: Qt.DockWidgetArea) -> QDockWidget:
+        dock = QDockWidget(title, self)
+        dock.setObjectName(title.split()[0].lower() + "_dock")  # saveState needs names
+        dock.setWidget(widget)
+        dock.setFeatures(
+            QDockWidget.DockWidgetFeature.DockWidgetMovable
+            | QDockWidget.DockWidgetFeature.DockWidgetFloatable
+        )
+        self.addDockWidget(area, dock)
+        return dock
+
+    def _menus(self) -> None:
+        menu = self.menuBar().addMenu("&File")
+        for text, slot, keys in (
+            ("Open rig config…", self._choose_rig, None),
+            ("Open sequence…", self._choose_sequence, QKeySequence.StandardKey.Open),
+            ("Save sequence as…", self._save_sequence, QKeySequence.StandardKey.SaveAs),
+            ("Open recording…", self._choose_recording, None),
+            ("Quit", self.close, QKeySequence.StandardKey.Quit),
+        ):
+            action = QAction(text, self)
+            if keys is not None:
+                action.setShortcut(keys)
+            action.triggered.connect(slot)
+            menu.addAction(action)
+
+    # --- the rig --------------------------------------------------------------------------
+
+    def load_rig(self, path: Path | None, *, connect: bool) -> bool:
+        """Load a rig config (None: the built-in simulated bench); connect if asked."""
+        try:
+            self.session.load(path)
+        except LabrigError as exc:
+            self.log(f"rig not loaded: {_one_line(exc)}")
+            self._show_rig()
+            return False
+        self.settings.set_path("rig/last", path)
+        self.log(f"rig: {self.session.name}")
+        if connect:
+            self.connect_rig()
+        self._show_rig()
+        self._edited()
+        return True
+
+    def connect_rig(self) -> bool:
+        try:
+            self.session.connect()
+        except LabrigError as exc:
+            self.log(f"connect failed: {_one_line(exc)}")
+            self.rig_panel.show_output(Output.FAULT, _one_line(exc))
+            self._show_rig()
+            return False
+        self.log("connected: " + "; ".join(d.identity for d in self.session.devices(running=False)))
+        self._show_rig()
+        self._edited()
+        return True
+
+    def _connect_clicked(self, connect: bool) -> None:
+        if connect:
+            if self.session.config is None:
+                self.load_rig(None, connect=False)
+            self.connect_rig()
+        else:
+            self.session.disconnect()
+            self.log("disconnected: outputs ramped to 0 V, amplifier disabled")
+            self._show_rig()
+            self._edited()
+
+    def _show_rig(self) -> None:
+        running = self.running
+        self.rig_panel.show_rig(
+            self.session.name, self.session.connected, self.session.devices(running=running)
+        )
+        if not running:
+            self._show_idle_output()
+
+    def _show_idle_output(self) -> None:
+        if not self.session.connected:
+            self.rig_panel.show_output(Output.DISCONNECTED, "")
+            return
+        if self.rig_panel.output_state is Output.FAULT:
+            return  # stays until the next run or a reconnect
+        rig = self.session.rig
+        assert rig is not None
+        fault = rig.amplifier.fault
+        if fault:
+            self.rig_panel.show_output(Output.FAULT, f"amplifier: {fault}")
+        else:
+            self.rig_panel.show_output(Output.SAFE, _amplifier_text(rig.amplifier.enabled))
+
+    def _refresh_devices(self) -> None:
+        if not self.running:
+            self.rig_panel.show_devices(self.session.devices(running=False))
+            self._show_idle_output()
+
+    def _choose_rig(self) -> None:
+        start = str(self.session.config_path or Path("configs"))
+        name, _ = QFileDialog.getOpenFileName(self, "Open rig config", start, "TOML (*.toml)")
+        if name:
+            self.load_rig(Path(name), connect=True)
+
+    # --- the sequence being edited --------------------------------------------------------
+
+    def draft(self) -> Draft | None:
+        """What the editor and the sequence panel hold; None while a field is invalid."""
+        drive = self.editor.drive()
+        panel = self.sequence_panel
+        if drive is None or panel.errors():
+            return None
+        cycles, settle_s = panel.cycles.value_si(), panel.settle.value_si()
+        assert cycles is not None and settle_s is not None
+        return Draft(
+            drive=drive,
+            cycles=int(cycles),
+            settle_s=settle_s,
+            physics=panel.fixed_physics(),
+            sweep=panel.sweep.isChecked(),
+            sweep_mode=str(panel.sweep_mode.currentData()),
+            axes=panel.axes(),
+        )
+
+    def set_draft(self, draft: Draft) -> None:
+        self.editor.set_drive(draft.drive)
+        self.sequence_panel.set_values(
+            cycles=draft.cycles,
+            settle_s=draft.settle_s,
+            physics=draft.physics,
+            sweep=draft.sweep,
+            mode=draft.sweep_mode,
+            axes=draft.axes,
+        )
+        self._edited()
+
+    def _edited(self) -> None:
+        self.recheck_timer.start()
+        self._show_file()
+
+    def _unmodified_file(self) -> Path | None:
+        if self.opened is None:
+            return None
+        path, draft = self.opened
+        return path if self.draft() == draft else None
+
+    def _show_file(self) -> None:
+        if self.opened is None:
+            self.sequence_panel.set_file("built here (not saved)")
+        else:
+            modified = self._unmodified_file() is None
+            self.sequence_panel.set_file(f"{self.opened[0]}{' (modified)' if modified else ''}")
+
+    def _compile(self) -> Sequence:
+        """The sequence to run: the opened file itself if unchanged (its text is recorded)."""
+        path = self._unmodified_file()
+        if path is not None:
+            return load_sequence(path)
+        draft = self.draft()
+        if draft is None:
+            raise ConfigError("; ".join(self.editor.errors() + self.sequence_panel.errors()))
+        return compile_draft(draft, self.workdir)
+
+    def recheck(self) -> None:
+        """Validate the edited sequence and preflight every point; Run follows the verdict."""
+        self.recheck_timer.stop()
+        if self._closed:
+            return
+        errors = self.editor.errors() + self.sequence_panel.errors()
+        config, limits = self.session.config, self.session.limits
+        self.sequence, refusals, points = None, [], 1
+        if not errors:
+            try:
+                self.sequence = self._compile()
+            except LabrigError as exc:
+                errors.append(_one_line(exc))
+        if config is None:
+            errors.append("no rig loaded: open a rig config or click Simulated bench")
+        labels: list[str] = []
+        if self.sequence is not None and config is not None:
+            seq_points = self.sequence.points()
+            points = len(seq_points)
+            labels = [drive_check.describe_swept(p) for p in seq_points] if points > 1 else []
+            try:
+                refusals = drive_check.refusals(config, self.sequence, limits)
+            except LabrigError as exc:
+                errors.append(_one_line(exc))
+        self.editor.set_preview_points(labels)
+        self._show_preview(config, limits)
+        if not errors and not refusals and not self.session.connected:
+            errors.append("the rig is not connected: click Connect")
+        self.editor.show_verdict(
+            errors=errors, refusals=refusals, points=points, provisional=limits is None
+        )
+        self.can_run = not errors and not refusals and self.sequence is not None
+        self.sequence_panel.points_label.setText(self._plan_text())
+        self._show_controls()
+
+    def _show_preview(self, config: object, limits: object) -> None:
+        from labrig.config import RigConfig
+
+        choice = self.editor.preview_choice.currentIndex()
+        drive = self.editor.drive()
+        if choice > 0 and self.sequence is not None:
+            drive = self.sequence.points()[choice - 1].drive
+        if drive is None or not isinstance(config, RigConfig):
+            self.editor.show_preview(None, 20.0, 0.2)
+            return
+        try:
+            preview = drive_check.preview(config, drive, self.session.limits)
+        except LabrigError:
+            preview = None  # the verdict says why
+        self.editor.show_preview(
+            preview, config.amplifier.gain_v_per_v, config.amplifier.peak_current_a
+        )
+
+    def _plan_text(self) -> str:
+        if self.sequence is None:
+            return ""
+        points = self.sequence.points()
+        cycles = self.sequence.run.cycles
+        drive_s = sum(cycles / p.drive.frequency_hz for p in points)
+        settle_s = 2 * self.sequence.run.settle_s * len(points)
+        return (
+            f"{len(points)} point{'s' * (len(points) > 1)} × {cycles} cycles: "
+            f"about {drive_s + settle_s:.3g} s of drive"
+        )
+
+    def _choose_sequence(self) -> None:
+        start = str(self.opened[0].parent if self.opened else Path("configs/sequences"))
+        name, _ = QFileDialog.getOpenFileName(self, "Open sequence", start, "TOML (*.toml)")
+        if name:
+            self.open_sequence(Path(name))
+
+    def open_sequence(self, path: Path) -> bool:
+        try:
+            draft, sequence = load_draft(path)
+        except LabrigError as exc:
+            self.log(f"sequence not opened: {_one_line(exc)}")
+            return False
+        self.opened = (path, draft)
+        self.set_draft(draft)
+        self.settings.set_path("sequence/last", path)
+        self.log(f"sequence: {path} ({len(sequence.points())} points)")
+        names_rig = sequence.rig_path
+        if names_rig is not None and names_rig.resolve() != (
+            self.session.config_path.resolve() if self.session.config_path else None
+        ):
+            self.log(
+                f"note: the sequence names the rig {names_rig}; runs use the rig loaded here "
+                f"({self.session.name})"
+            )
+        self._show_file()
+        return True
+
+    def _save_sequence(self) -> None:
+        draft = self.draft()
+        if draft is None:
+            self.log("not saved: fix the input first")
+            return
+        start = str(self.opened[0] if self.opened else Path("configs/sequences/new.toml"))
+        name, _ = QFileDialog.getSaveFileName(self, "Save sequence", start, "TOML (*.toml)")
+        if name:
+            self.save_sequence(Path(name), draft)
+
+    def save_sequence(self, path: Path, draft: Draft) -> None:
+        text = to_toml(draft, rig_path=self.session.config_path, relative_to=path.parent)
+        try:
+            path.write_text(text, encoding="utf-8")
+            load_sequence(path)  # what was written must read back
+        except (OSError, LabrigError) as exc:
+            self.log(f"not saved: {_one_line(exc)}")
+            return
+        self.opened = (path, draft)
+        self.settings.set_path("sequence/last", path)
+        self.log(f"saved {path}")
+        self._show_file()
+
+    # --- running --------------------------------------------------------------------------
+
+    @property
+    def running(self) -> bool:
+        return self.worker is not None
+
+    def _show_controls(self) -> None:
+        paused = self.worker is not None and self.worker.control.paused
+        self.sequence_panel.set_running(self.running, paused=paused, can_run=self.can_run)
+        self.editor.set_editable(not self.running)
+        self.rig_panel.set_busy(self.running)
+
+    def _output_path(self, stem: str) -> Path:
+        stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+        path = self.output_dir / f"{stem}-{stamp}.h5"
+        k = 2
+        while path.exists():  # the recorder never overwrites; pick a free name instead
+            path = self.output_dir / f"{stem}-{stamp}-{k}.h5"
+            k += 1
+        return path
+
+    def start_run(self) -> bool:
+        """Start the edited sequence on the connected rig; False (and why, in the log) if not."""
+        if self.running:
+            return False
+        self.recheck()
+        if not self.can_run or self.sequence is None:
+            self.log("not started: " + self.editor.verdict.text().split("<br>")[-1])
+            return False
+        rig = self.session.rig
+        assert rig is not None
+        stem = self.opened[0].stem if self.opened else "gui"
+        path = self._output_path(stem)
+        try:
+            sequence = self._compile()
+            worker = RunWorker(rig, sequence, path, self.signals, self.operator)
+        except LabrigError as exc:  # the engine's own preflight, or the file
+            self.log(f"not started: {_one_line(exc)}")
+            return False
+        self.worker = worker
+        worker.finished.connect(self._finished)
+        self._progress = _Progress(total=worker.total, cycles=sequence.run.cycles)
+        self._last_status = ""
+        self.live.start_sequence([name for name, _ in sequence.axes])
+        self.results.start(path)
+        self.settings.set_path("recording/last", path)
+        self.log(f"run started: {worker.total} points, recording to {path}")
+        self.rig_panel.show_output(Output.DRIVING, "starting")
+        self.session.pace_from_now()
+        worker.start()
+        self._show_controls()
+        self._show_rig()
+        return True
+
+    def pause(self) -> None:
+        if self.worker is not None:
+            self.worker.control.pause()
+            self._progress.pause()
+            self.log("pausing at the end of this cycle")
+            self._show_controls()
+
+    def resume(self) -> None:
+        if self.worker is not None:
+            self.worker.control.resume()
+            self._progress.resume()
+            self.log("resumed")
+            self.rig_panel.show_output(Output.DRIVING, "resumed")
+            self._show_controls()
+
+    def abort(self) -> None:
+        if self.worker is not None:
+            self.worker.control.abort("aborted by the operator")
+            self.log("aborting: ramping to 0 V")
+            if self._prompt is not None:
+                self._prompt.close()
+
+    def _batch(self, batch: LiveBatch) -> None:
+        self.live.add_batch(batch)
+        self._progress.cycles_done += len(batch.cycles)
+        if batch.drive and self.worker is not None and not self.worker.control.paused:
+            level_v = float(batch.drive[-1].daq_v[-1]) * self._gain()
+            p = self._progress
+            self.rig_panel.show_output(
+                Output.DRIVING, f"point {p.point} of {p.total}, {level_v:.0f} V at the SPA"
+            )
+        self._show_progress()
+
+    def _gain(self) -> float:
+        config = self.session.config
+        return config.amplifier.gain_v_per_v if config is not None else 1.0
+
+    def _point_started(self, start: PointStart) -> None:
+        self.live.point_started(start)
+        self._progress.start_point(start.number)
+        swept = drive_check.describe_swept(start.plan.point) or "single run"
+        confirmed = "".join(f"; {k} confirmed {v:g}" for k, v in start.confirmed.items())
+        self.log(f"point {start.number} of {start.total}: {swept}{confirmed}")
+        self._show_progress()
+
+    def _point_finished(self, result: PointResult) -> None:
+        number = self._progress.point
+        self.results.add(number, result)
+        self.live.point_finished(result, number)
+        self._progress.finish_point()
+        s = result.summary
+        self.log(
+            f"point {number} of {self._progress.total} {describe(result)}: "
+            f"{s.mean_step_rad * 1e6:.1f} µrad, {s.mode}, {result.status}"
+        )
+        self._show_progress()
+
+    def _status(self, text: str) -> None:
+        if text == self._last_status:
+            return  # the engine repeats "paused between cycles" every hold block
+        self._last_status = text
+        self.log(text)
+        self.statusBar().showMessage(text, 10_000)
+        if "paused" in text:
+            self.rig_panel.show_output(Output.PAUSED, "holding between cycles")
+        elif text.startswith("outputs at 0 V"):
+            self.rig_panel.show_output(Output.SAFE, _amplifier_text(False))
+
+    def _show_progress(self) -> None:
+        p = self._progress
+        if p.total:
+            self.sequence_panel.show_progress(p.fraction, p.text())
+
+    def _question(self, question: OperatorQuestion) -> None:
+        self._prompt = OperatorPrompt(question, self)
+        self._prompt.finished.connect(lambda _: setattr(self, "_prompt", None))
+        self.log(f"waiting for the operator to set {question.name} = {question.value:g}")
+        self._prompt.open()
+
+    def _finished(self, outcome: RunOutcome) -> None:
+        self.live.refresh()
+        worker, self.worker = self.worker, None
+        if worker is not None:
+            worker.join(5.0)
+        if self._prompt is not None:
+            self._prompt.close()
+        if outcome.details:
+            self.log(outcome.details.rstrip())
+        done = len(outcome.results)
+        self.log(f"{outcome.status}: {done} of {outcome.total} runs recorded in {outcome.path}")
+        self.results.finish(outcome.status, done, outcome.total)
+        self._progress.done()
+        self.sequence_panel.show_progress(
+            1.0 if outcome.status == "complete" else self._progress.fraction,
+            f"{outcome.status} — {done} of {outcome.total} points",
+        )
+        if outcome.status.startswith("failed"):
+            self.rig_panel.show_output(Output.FAULT, outcome.status.removeprefix("failed: "))
+        else:
+            self.rig_panel.show_output(Output.SAFE, _amplifier_text(False))
+        self._show_controls()
+        self._show_rig()
+        self.recheck()
+        if self.browser.path == outcome.path:
+            self.browser.open_file(outcome.path)  # now closed: every run is there
+        self.run_done.emit(outcome)
+        if self._close_after_run:
+            self.close()
+
+    # --- files ----------------------------------------------------------------------------
+
+    def browse(self, path: Path | None) -> None:
+        if path is not None and self.browser.open_file(path):
+            self.tabs.setCurrentWidget(self.browser)
+
+    def _choose_recording(self) -> None:
+        start = str(self.settings.path("recording/last") or self.output_dir)
+        name, _ = QFileDialog.getOpenFileName(self, "Open recording", start, "HDF5 (*.h5 *.hdf5)")
+        if name:
+            self.browse(Path(name))
+
+    def log(self, text: str) -> None:
+        self.sequence_panel.log(text)
+
+    # --- session ends ---------------------------------------------------------------------
+
+    def confirm_close_during_run(self) -> bool:
+        """Ask before closing mid-run (tests replace this)."""
+        answer = QMessageBox.question(
+            self,
+            "A run is in progress",
+            "Abort the run and close? The outputs ramp to 0 V and the record is kept, "
+            "marked aborted.",
+            QMessageBox.StandardButton.Abort | QMessageBox.StandardButton.Cancel,
+            QMessageBox.StandardButton.Cancel,
+        )
+        return answer == QMessageBox.StandardButton.Abort
+
+    def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt's name)
+        if self.worker is not None:
+            if self._close_after_run or self.confirm_close_during_run():
+                self._close_after_run = True
+                self.abort()  # closes when the engine has reached 0 V (see _finished)
+            event.ignore()
+            return
+        self._save_settings()
+        self._closed = True
+        self.recheck_timer.stop()
+        self.live.timer.stop()
+        self.device_timer.stop()
+        self.browser.close_file()
+        self.session.disconnect()
+        shutil.rmtree(self.workdir, ignore_errors=True)
+        event.accept()
+        self.closed.emit()
+
+    def _save_settings(self) -> None:
+        self.settings.set_layout(self.saveGeometry(), self.saveState())
+        draft = self.draft()
+        if draft is not None:
+            self.settings.store.setValue("sequence/draft", to_toml(draft))
+        self.settings.store.setValue("sequence/opened", str(self.opened[0]) if self.opened else "")
+        self.settings.sync()
+
+    def _restore_draft(self) -> None:
+        text = str(self.settings.store.value("sequence/draft", "") or "")
+        if not text:
+            self.recheck()
+            return
+        path = self.workdir / "restored.toml"
+        path.write_text(text, encoding="utf-8")
+        try:
+            draft, _ = load_draft(path)
+        except LabrigError:
+            return  # an unreadable memory is forgotten, not an error
+        self.set_draft(draft)
+        opened = str(self.settings.store.value("sequence/opened", "") or "")
+        if opened and Path(opened).is_file():
+            try:
+                file_draft, _ = load_draft(Path(opened))
+                self.opened = (Path(opened), file_draft)
+            except LabrigError:
+                pass
+        self._show_file()
+
+
+class _Progress:
+    """Point k of N, cycles within it, and an ETA from the pace so far (pauses excluded)."""
+
+    def __init__(self, total: int = 0, cycles: int = 1) -> None:
+        self.total, self.cycles = total, max(cycles, 1)
+        self.point = 0
+        self.points_done = 0
+        self.cycles_done = 0  # in the present point
+        self.started_s = time.monotonic()
+        self.paused_s = 0.0
+        self._pause_start_s: float | None = None
+
+    def start_point(self, number: int) -> None:
+        self.point, self.cycles_done = number, 0
+
+    def finish_point(self) -> None:
+        self.points_done += 1
+        self.cycles_done = 0
+
+    def pause(self) -> None:
+        self._pause_start_s = self._pause_start_s or time.monotonic()
+
+    def resume(self) -> None:
+        if self._pause_start_s is not None:
+            self.paused_s += time.monotonic() - self._pause_start_s
+            self._pause_start_s = None
+
+    def done(self) -> None:
+        self.resume()
+
+    @property
+    def fraction(self) -> float:
+        if not self.total:
+            return 0.0
+        within = min(self.cycles_done / self.cycles, 1.0)
+        return min((self.points_done + within) / self.total, 1.0)
+
+    def text(self) -> str:
+        f = self.fraction
+        point = max(self.point, 1)
+        head = f"point {point} of {self.total} · {100 * f:.0f} %"
+        if self._pause_start_s is not None:
+            return head + " · paused"
+        elapsed = time.monotonic() - self.started_s - self.paused_s
+        if f <= 0.0:
+            return head
+        eta = elapsed * (1.0 - f) / f
+        return head + f" · ETA {eta:.0f} s"
