@@ -17,8 +17,10 @@ STREAM = "displacement"  # the rotor sensor's stream in each run group
 
 
 class RecordingListener(RunListener):
-    def __init__(self, path: Path, sequence: Sequence, *, operator: str = "") -> None:
-        self.recorder = Recorder(path, operator=operator)
+    def __init__(
+        self, path: Path, sequence: Sequence, *, append: bool = False, operator: str = ""
+    ) -> None:
+        self.recorder = Recorder(path, append=append, operator=operator)
         self.sequence = sequence
         self._writer: RunWriter | None = None
 

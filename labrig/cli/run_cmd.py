@@ -30,6 +30,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--out", type=Path, default=None, help="HDF5 file (default: out/<name>-<utc>.h5)"
     )
+    p.add_argument("--append", action="store_true", help="add a session to an existing --out")
     p.add_argument("--seed", type=int, default=None, help="seed of the simulated bench")
     p.add_argument("--operator", default="", help="who runs it, for the record")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -51,10 +52,8 @@ def run_sequence(args: argparse.Namespace) -> int:
             raise ConfigError(f"--seed {args.seed}: must be >= 0")
         config = dataclasses.replace(config, sim=dataclasses.replace(config.sim, seed=args.seed))
     out = args.out or Path("out") / f"{args.sequence.stem}-{datetime.now(UTC):%Y%m%d-%H%M%S}.h5"
-    if out.exists():
-        raise ConfigError(
-            f"{out} exists; labrig never overwrites a recording: choose another --out"
-        )
+    if out.exists() and not args.append:
+        raise ConfigError(f"{out} exists; choose another --out, or --append a new session to it")
     out.parent.mkdir(parents=True, exist_ok=True)
 
     rig = build_rig(config)
@@ -64,7 +63,7 @@ def run_sequence(args: argparse.Namespace) -> int:
         engine = Engine(
             rig, sequence, listeners=[progress], control=control, ask_operator=ask_at_terminal
         )
-        recording = RecordingListener(out, sequence, operator=args.operator)
+        recording = RecordingListener(out, sequence, append=args.append, operator=args.operator)
         engine.listeners.insert(0, recording)
         progress.total = len(engine.plans)
         previous = signal.signal(signal.SIGINT, lambda *_: control.abort("interrupted (Ctrl-C)"))
