@@ -28,12 +28,12 @@ import numpy as np
 from drivers.errors import (
     DeviceFault,
     DriverError,
-    DriverUnavailable,
     LabrigError,
     LimitError,
 )
 from drivers.interfaces import AnalogOutput
 from drivers.limits import check_samples, check_setup
+from drivers.nidaqmx_session import NiSession
 from drivers.types import DeviceInfo, OutputLimits, OutputMode, OutputSetup
 
 LIMITS = OutputLimits(
@@ -44,14 +44,6 @@ LIMITS = OutputLimits(
     max_rate_hz=1e6,
     buffer_samples=16_384,
 )
-NOT_FOUND = (
-    "NI-DAQmx driver not found: install NI-DAQmx from ni.com, "
-    "or set daq.grpc_target to reach NI gRPC Device Server"
-)
-# DAQmx codes that mean "outside what the card can do" (LimitError) or "the card stopped on
-# its own" (DeviceFault); every other code is a DriverError.
-_LIMIT_CODES = {-200561, -200077, -200082, -200170}
-_FAULT_CODES = {-200290, -200621, -200018}
 _RAMP_RATE_HZ = 100_000.0  # idle ramps: fine enough steps, short enough buffers
 
 
@@ -74,24 +66,13 @@ class NI6733Output(AnalogOutput):
         export_start_trigger: str | None = None,
         idle_slew_v_per_s: float = 1e4,
     ) -> None:
-        try:
-            import nidaqmx
-        except ImportError:
-            raise DriverUnavailable(
-                'nidaqmx Python package not installed: pip install "nidaqmx[grpc]"'
-            ) from None
-        self._ni: Any = nidaqmx
+        self._session = NiSession(grpc_target)
+        self._ni: Any = self._session.ni
+        self._grpc_options: Any = self._session.grpc_options
         self._device = device
         self._grpc_target = grpc_target
         self._export_start_trigger = export_start_trigger
         self._idle_slew_v_per_s = idle_slew_v_per_s
-        self._grpc_channel: Any = None
-        self._grpc_options: Any = None
-        if grpc_target:
-            import grpc
-
-            self._grpc_channel = grpc.insecure_channel(grpc_target)
-            self._grpc_options = nidaqmx.GrpcSessionOptions(self._grpc_channel, "")
         self._task: Any = None
         self._setup: OutputSetup | None = None
         self._pending: list[np.ndarray] = []  # a regenerating task's period, until start
@@ -102,8 +83,7 @@ class NI6733Output(AnalogOutput):
         try:
             self._info = self._read_info()
         except BaseException:
-            if self._grpc_channel is not None:
-                self._grpc_channel.close()
+            self._session.close()
             raise
 
     # ---- identity and limits ------------------------------------------------------------
@@ -330,8 +310,7 @@ class NI6733Output(AnalogOutput):
             self.drive_idle(self._idle_slew_v_per_s)
         finally:
             self._release_task()
-            if self._grpc_channel is not None:
-                self._grpc_channel.close()
+            self._session.close()
             self._closed = True
 
     # ---- helpers --------------------------------------------------------------------------
@@ -386,30 +365,13 @@ class NI6733Output(AnalogOutput):
 
     @contextmanager
     def _ni_errors(self, doing: str, channels: Sequence[str] = ()) -> Iterator[None]:
-        """Turn nidaqmx's exceptions into labrig's, each one line: where, what, NI's words."""
-        errors = self._ni.errors
+        """NI's exceptions as labrig's; a fault of the running task is remembered."""
         try:
-            yield
-        except errors.DaqNotFoundError:
-            raise DriverUnavailable(NOT_FOUND) from None
-        except errors.DaqError as failed:
-            code = int(failed.error_code)
-            kind: type[LabrigError] = DriverError
-            if code in _LIMIT_CODES:
-                kind = LimitError
-            elif code in _FAULT_CODES:
-                kind, self._fault_reported = DeviceFault, True
-            text = _one_line(str(failed))
-            raise kind(f"{self._where(channels)}: {doing} failed: {text} (DAQmx {code})") from None
-        except errors.RpcError as failed:
-            raise DriverError(
-                f"{self._where(channels)}: {doing} failed: NI gRPC Device Server did not "
-                f"answer ({_one_line(str(failed))})"
-            ) from None
-        except errors.Error as failed:
-            raise DriverError(
-                f"{self._where(channels)}: {doing} failed: {_one_line(str(failed))}"
-            ) from None
+            with self._session.errors(self._where(channels), doing):
+                yield
+        except DeviceFault:
+            self._fault_reported = True
+            raise
 
 
 class _History:
@@ -444,9 +406,3 @@ class _History:
             if first <= index < first + block.shape[1]:
                 return block[:, index - first]
         return None
-
-
-def _one_line(text: str) -> str:
-    """NI's multi-line message as one line, without the status code line (given apart)."""
-    lines = [line.strip() for line in text.splitlines()]
-    return "; ".join(line for line in lines if line and not line.startswith("Status Code"))

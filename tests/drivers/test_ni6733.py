@@ -21,7 +21,8 @@ from drivers import (
     OutputMode,
     OutputSetup,
 )
-from drivers.ni6733 import NOT_FOUND, NI6733Output
+from drivers.ni6733 import NI6733Output
+from drivers.nidaqmx_session import NOT_FOUND
 from sim_backend.emulators.ni_grpc import RunningServer, serve
 from sim_backend.emulators.ni_sink import RecordingSink
 
