@@ -245,7 +245,7 @@ class CapaNCDT6200(DisplacementSensor):
                     assembler.add_missing(run.first_index, run.count)
                     continue
                 if self._channel not in run.channels:
-                    raise ConfigError(
+                    raise DriverError(
                         f"{self._name}: channel {self._channel} is not in the stream "
                         f"(channels {list(run.channels)}); check which channels are transmitted"
                     )

@@ -130,8 +130,8 @@ def test_zero_before_and_while_streaming() -> None:
         sensor.start()
         assert collect(sensor, 50).displacement_m[-1] == pytest.approx(0.3e-3, abs=LSB_M)
         sensor.zero()
-        later = collect(sensor, 200).displacement_m  # read() goes on from the zero
-        assert np.abs(later[-100:]).max() <= LSB_M
+        sensor.read(0.0)  # what had come before the zero keeps the old offset
+        assert np.abs(collect(sensor, 100).displacement_m).max() <= LSB_M
 
 
 def packet_mask(packets: set[int], total: int) -> np.ndarray:
@@ -252,10 +252,11 @@ def test_settings_beyond_the_controller_change_nothing(emu: CapaNCDT6200Emulator
         assert emu.sample_time_us == 1024 and emu.averaging_type == 0
 
 
-def test_life_cycle_errors_and_reading_after_stop(emu: CapaNCDT6200Emulator) -> None:
+def test_life_cycle_errors_and_reading_after_stop() -> None:
     with pytest.raises(ConfigError, match="trigger_mode 7"):
-        connect(emu, trigger_mode=7)
-    with connect(emu, range_m=1e-3, data_port=emu.data_port) as sensor:
+        CapaNCDT6200("127.0.0.1", trigger_mode=7)
+    paced = emulator(realtime=True)
+    with paced as emu, connect(emu, range_m=1e-3, data_port=emu.data_port) as sensor:
         assert sensor.limits.range_m == 1e-3
         with pytest.raises(DriverError, match="start before configure"):
             sensor.start()
@@ -269,7 +270,7 @@ def test_life_cycle_errors_and_reading_after_stop(emu: CapaNCDT6200Emulator) -> 
         with pytest.raises(DriverError, match="configure while streaming"):
             sensor.configure(settings)
         collect(sensor, 10)
-        time.sleep(0.05)
+        time.sleep(0.03)
         sensor.stop()
         rest = sensor.read(0.1)  # what came before the stop
         assert len(rest) > 0
