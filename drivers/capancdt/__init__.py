@@ -5,5 +5,6 @@ add the transports. pyserial is imported only when a 61x4 is opened. See docs/ca
 """
 
 from drivers.capancdt.ethernet import CapaNCDT6200
+from drivers.capancdt.rs485 import CapaNCDT61x4
 
-__all__ = ["CapaNCDT6200"]
+__all__ = ["CapaNCDT61x4", "CapaNCDT6200"]

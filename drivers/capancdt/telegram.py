@@ -128,33 +128,49 @@ def decode_reply(
 
 
 class ReplyFramer:
-    """Cuts reply telegrams out of received bytes, split anywhere, skipping noise and echoes."""
+    """Finds intact replies in received bytes, split anywhere.
 
-    def __init__(self) -> None:
+    Noise, an echo of the request and damaged replies (truncated, failing the checksum) are
+    skipped: scanning goes on one byte after the start of anything that did not decode, so a
+    reply cut short does not take the one after it down too.
+    """
+
+    def __init__(self, sensor: int = SENSOR_ADDRESS, master: int = MASTER_ADDRESS) -> None:
+        self._sensor, self._master = sensor, master
         self._buffer = bytearray()
         self.skipped_bytes = 0
+        self.rejected = 0  # replies whose header was right but not the rest
 
-    def feed(self, chunk: bytes) -> list[bytes]:
-        """Add bytes; return each complete candidate telegram (still to be decoded)."""
+    @property
+    def pending(self) -> bool:
+        """Bytes have come that may begin a reply."""
+        return bool(self._buffer)
+
+    def feed(self, chunk: bytes) -> None:
         self._buffer += chunk
-        frames: list[bytes] = []
+
+    def next_reply(self) -> PollReply | None:
+        """The next intact reply in the bytes fed so far, or None until more come."""
         while True:
             start = self._buffer.find(SD_VARIABLE)
-            if start < 0:
-                self._drop(len(self._buffer))
-                return frames
-            self._drop(start)
+            self._drop(len(self._buffer) if start < 0 else start)
             if len(self._buffer) < 4:
-                return frames
+                return None
             try:
                 total = reply_length(self._buffer)
             except ProtocolError:
                 self._drop(1)
                 continue
             if len(self._buffer) < total:
-                return frames
-            frames.append(bytes(self._buffer[:total]))
+                return None
+            try:
+                reply = decode_reply(self._buffer[:total], self._sensor, self._master)
+            except ProtocolError:
+                self.rejected += 1
+                self._drop(1)
+                continue
             del self._buffer[:total]
+            return reply
 
     def _drop(self, count: int) -> None:
         del self._buffer[:count]

@@ -558,27 +558,60 @@ def test_every_single_byte_change_is_caught() -> None:
                 telegram.decode_reply(bytes(frame))
 
 
-def test_framer_cuts_replies_out_of_noise_byte_by_byte() -> None:
+def framed(framer: telegram.ReplyFramer, data: bytes) -> list[telegram.PollReply]:
+    """Feed byte by byte, taking every reply as soon as it is complete."""
+    replies = []
+    for i in range(len(data)):
+        framer.feed(data[i : i + 1])
+        while (reply := framer.next_reply()) is not None:
+            replies.append(reply)
+    return replies
+
+
+def test_framer_finds_replies_in_noise_byte_by_byte() -> None:
     framer = telegram.ReplyFramer()
     noise = telegram.encode_request() + b"\x68\x00\x00\x68\x68\x99"  # an echo, a false start
-    frames = feed_bytewise(framer.feed, noise + MANUAL_REPLY + MANUAL_REPLY)
-    assert frames == [MANUAL_REPLY, MANUAL_REPLY]
-    assert framer.skipped_bytes == len(noise)
+    replies = framed(framer, noise + MANUAL_REPLY + MANUAL_REPLY)
+    assert [r.counter for r in replies] == [290, 290]
+    assert framer.skipped_bytes == len(noise) and not framer.pending
+
+
+def test_framer_skips_damaged_replies_without_losing_the_next() -> None:
+    other = telegram.encode_reply(291, np.array([5]))
+    garbled = bytearray(MANUAL_REPLY)
+    garbled[9] ^= 0x01
+    for damaged in (MANUAL_REPLY[:-3], bytes(garbled)):
+        framer = telegram.ReplyFramer()
+        assert [r.counter for r in framed(framer, damaged + other)] == [291]
+        assert framer.rejected >= 1
 
 
 @FUZZ
 @given(st.binary(max_size=120))
 def test_fuzz_telegrams_raise_only_protocol_errors(data: bytes) -> None:
-    for frame in [data, *telegram.ReplyFramer().feed(data)]:
-        try:
-            reply = telegram.decode_reply(frame)
-        except ProtocolError:
-            continue
+    with contextlib.suppress(ProtocolError):
+        reply = telegram.decode_reply(data)
         # Whatever decodes is a well-formed reply and re-encodes to itself.
-        again = telegram.encode_reply(reply.counter, reply.raw, filler=reply.filler)
-        assert again == frame
+        assert telegram.encode_reply(reply.counter, reply.raw, filler=reply.filler) == data
     with contextlib.suppress(ProtocolError):
         telegram.decode_request(data)
+    framer = telegram.ReplyFramer()
+    framer.feed(data)
+    while framer.next_reply() is not None:
+        pass
+
+
+@FUZZ
+@given(noise=st.binary(max_size=60), at=st.integers(0, 60))
+def test_fuzz_a_reply_survives_noise_before_it(noise: bytes, at: int) -> None:
+    framer = telegram.ReplyFramer()
+    framer.feed(noise[:at])
+    framer.next_reply()  # whatever the noise holds
+    framer.feed(noise[at:] + MANUAL_REPLY)
+    counters = []
+    while (reply := framer.next_reply()) is not None:
+        counters.append(reply.counter)
+    assert counters[-1:] == [290]
 
 
 # -- block assembly ------------------------------------------------------------------------

@@ -1,0 +1,179 @@
+"""A capaNCDT 61x4 on a pseudo-terminal: answers RS-485 data requests like the controller.
+
+The driver opens ``port`` (the pty's slave path) with pyserial exactly as it opens COM3. POSIX
+only (``os.openpty``); the driver itself does not need it.
+
+Sample n (0, 1, …) is measured at n / ``rate_hz`` on the virtual timebase and carries counter
+``first_counter + n`` (mod 65536). How far the sensor has measured when a request comes in:
+
+- ``samples_per_poll=None``: as far as the wall clock says since the emulator started;
+- ``samples_per_poll=k``: k samples further with each request received (deterministic).
+
+A reply carries the samples measured since the last answered request, at most the newest 20,
+and the counter of the newest one. Faults are by request number (0 = the first request
+addressed to this sensor).
+
+Run ``python -m sim_backend.emulators.capancdt61x4`` to serve a 5 Hz sine until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import threading
+import time
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Self
+
+import numpy as np
+
+from drivers.capancdt import telegram
+from drivers.errors import ProtocolError
+from sim_backend.emulators.capancdt import DisplacementSource, SineSource, raw_counts
+
+_POLL_S = 0.02  # how often the serving loop looks at the stop flag
+
+
+@dataclass(frozen=True)
+class PollFaults:
+    """Faults by request number."""
+
+    lost_requests: frozenset[int] = frozenset()  # never heard: no reply, nothing reset
+    garble_replies: frozenset[int] = frozenset()  # one data byte inverted: checksum fails
+    truncate_replies: frozenset[int] = frozenset()  # the last 3 bytes never sent
+    stall_after_requests: int | None = None  # then no more replies
+    disconnect_after_requests: int | None = None  # then the pty is closed
+
+
+class CapaNCDT61x4Emulator:
+    """Serves on a fresh pty; ``port`` is the path to open (e.g. /dev/pts/5)."""
+
+    def __init__(
+        self,
+        source: DisplacementSource,
+        *,
+        rate_hz: float = 1000.0,
+        range_m: float = 200e-6,
+        address: int = telegram.SENSOR_ADDRESS,
+        first_counter: int = 0,
+        samples_per_poll: int | None = None,
+        faults: PollFaults | None = None,
+    ) -> None:
+        import tty  # POSIX only, like os.openpty
+
+        self.source, self.rate_hz, self.range_m, self.address = source, rate_hz, range_m, address
+        self.samples_per_poll = samples_per_poll
+        self.faults = faults or PollFaults()
+        self.requests = 0  # requests addressed to this sensor so far
+        self._first_counter = first_counter
+        self._measured = 0  # samples measured so far
+        self._answered = 0  # samples measured up to the last answered request
+        self._started_s = time.monotonic()
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no line editing: a byte pipe like a serial line
+        self.port = os.ttyname(self._slave)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop answering and close the pty: an open driver sees its port vanish."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._close_master()
+        if self._slave >= 0:
+            os.close(self._slave)
+            self._slave = -1
+
+    def _close_master(self) -> None:
+        if self._master >= 0:
+            os.close(self._master)
+            self._master = -1  # never close a number the OS may have handed out again
+
+    def _serve(self) -> None:
+        pending = b""
+        while not self._stop.is_set():
+            readable, _, _ = select.select([self._master], [], [], _POLL_S)
+            if not readable:
+                continue
+            try:
+                pending += os.read(self._master, 4096)
+            except OSError:
+                return
+            pending = self._answer_requests(pending)
+            if self._stop.is_set():  # a fault closed the line
+                return
+
+    def _answer_requests(self, pending: bytes) -> bytes:
+        """Answer every complete request in ``pending``; return what is left over."""
+        while (start := pending.find(telegram.SD_FIXED)) >= 0:
+            frame = pending[start : start + telegram.REQUEST_BYTES]
+            if len(frame) < telegram.REQUEST_BYTES:
+                return pending[start:]
+            try:
+                sensor, master = telegram.decode_request(frame)
+            except ProtocolError:
+                pending = pending[start + 1 :]
+                continue
+            pending = pending[start + telegram.REQUEST_BYTES :]
+            if sensor == self.address:
+                self._answer(master)
+        return b""
+
+    def _answer(self, master: int) -> None:
+        number, faults = self.requests, self.faults
+        self.requests += 1
+        self._measure()
+        if number == faults.disconnect_after_requests:
+            self._stop.set()
+            self._close_master()
+            return
+        stalled = faults.stall_after_requests is not None and number >= faults.stall_after_requests
+        if number in faults.lost_requests or stalled:
+            return
+        count = min(telegram.MAX_VALUES, self._measured - self._answered)
+        samples = np.arange(self._measured - count, self._measured)
+        raw = raw_counts(
+            self.source.displacement_m(samples / self.rate_hz),
+            self.range_m,
+            telegram.FULL_SCALE_RAW,
+        )
+        counter = self._first_counter + self._measured - 1  # of the newest value
+        reply = bytearray(telegram.encode_reply(counter, raw, self.address, master))
+        self._answered = self._measured
+        if number in faults.garble_replies:
+            reply[7] ^= 0xFF  # the counter's low byte
+        if number in faults.truncate_replies:
+            del reply[-3:]
+        os.write(self._master, reply)
+
+    def _measure(self) -> None:
+        if self.samples_per_poll is not None:
+            self._measured += self.samples_per_poll
+        else:
+            self._measured = int((time.monotonic() - self._started_s) * self.rate_hz)
+
+
+def main() -> None:
+    """Serve a 5 Hz sine over the middle of a 200 µm range until Ctrl-C."""
+    with CapaNCDT61x4Emulator(SineSource(100e-6, 50e-6, 5.0)) as emulator:
+        print(f"capaNCDT 61x4 emulator on {emulator.port}", flush=True)
+        with contextlib.suppress(KeyboardInterrupt):
+            threading.Event().wait()
+
+
+if __name__ == "__main__":
+    main()
