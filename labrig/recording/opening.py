@@ -37,8 +37,11 @@ def one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
-def open_for_reading(path: Path) -> tuple[h5py.File, FileState]:
-    """Open a recording read-only, whatever state its writer left it in."""
+def open_for_reading(path: Path) -> tuple[h5py.File, FileState, ClearedView | None]:
+    """Open a recording read-only, whatever state its writer left it in.
+
+    A RECOVERED file is read through a `ClearedView`, returned for the caller to close.
+    """
     deadline = time.monotonic() + LAYOUT_WAIT_S
     while True:
         block = _superblock(path)
@@ -46,10 +49,11 @@ def open_for_reading(path: Path) -> tuple[h5py.File, FileState]:
             if time.monotonic() < deadline:
                 time.sleep(0.02)
                 continue
-            return _open_cleared(path, block), FileState.RECOVERED
+            view = ClearedView(path, block)
+            return _open_cleared(path, view), FileState.RECOVERED, view
         state = FileState.WRITING if block.swmr_writing else FileState.CLOSED
         try:
-            return h5py.File(path, "r", swmr=block.swmr_writing, locking=False), state
+            return h5py.File(path, "r", swmr=block.swmr_writing, locking=False), state, None
         except OSError as exc:
             # A writer may have closed or reopened the file between our two looks at it.
             if _superblock(path).flags != block.flags and time.monotonic() < deadline:
@@ -123,8 +127,7 @@ def _superblock(path: Path) -> Superblock:
     return block
 
 
-def _open_cleared(path: Path, block: Superblock) -> h5py.File:
-    view = ClearedView(path, block)
+def _open_cleared(path: Path, view: ClearedView) -> h5py.File:
     try:
         return h5py.File(view, "r")
     except OSError as exc:

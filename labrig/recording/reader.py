@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import io
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -35,11 +36,13 @@ def open(path: Path | str) -> Recording:
     Named like the builtin on purpose: callers write ``labrig.recording.open(path)``.
     """
     path = Path(path)
-    file, state = open_for_reading(path)
+    file, state, view = open_for_reading(path)
     try:
-        return Recording(path, file, state)
+        return Recording(path, file, state, view)
     except BaseException:
         file.close()
+        if view is not None:
+            view.close()
         raise
 
 
@@ -50,8 +53,10 @@ class Recording:
     laid out outside SWMR); runs already there grow with every read while being recorded.
     """
 
-    def __init__(self, path: Path, file: h5py.File, state: FileState) -> None:
-        self.path, self.state, self._file = path, state, file
+    def __init__(
+        self, path: Path, file: h5py.File, state: FileState, view: io.RawIOBase | None = None
+    ) -> None:
+        self.path, self.state, self._file, self._view = path, state, file, view
         with _reading(path, "/"):
             kind = _text(file.attrs.get("labrig_format", ""))
             version = _text(file.attrs.get("labrig_format_version", ""))
@@ -93,6 +98,8 @@ class Recording:
 
     def close(self) -> None:
         self._file.close()
+        if self._view is not None:
+            self._view.close()  # h5py leaves a file object it was given open
 
     def __enter__(self) -> Self:
         return self

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 
 import labrig.recording
-from labrig.config import RigConfig, to_toml
 from labrig.recording import FileState, Simulation
 from tests.fixtures import make_format_v1 as v1
 
@@ -18,7 +19,10 @@ def test_format_v1_fixture_reads_back() -> None:
         assert (simulated.end_state, real.end_state) == ("complete", "aborted")
         assert simulated.parameters == v1.PARAMETERS
         assert simulated.operator == "fixture-operator" and simulated.git_commit == "f" * 40
-        assert simulated.rig_config_toml == to_toml(RigConfig())
+        # The rig config of 2026, which later schemas may not match: text and tree agree.
+        assert simulated.rig_config_toml.startswith('name = "simulated paper bench"\n')
+        assert simulated.rig_config == tomllib.loads(simulated.rig_config_toml)
+        assert simulated.rig_config["daq"]["rate_hz"] == 1e6
         assert simulated.sequence_text == v1.SEQUENCE_TEXT
         assert simulated.sequence == v1.SEQUENCE
         assert simulated.simulation == Simulation(1, v1.PHYSICS)
