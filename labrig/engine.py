@@ -109,6 +109,7 @@ class Engine:
         self.ask_operator = ask_operator
         self.write_ahead_s = write_ahead_s
         self.plans = [self._plan(p) for p in sequence.points()]  # refuses before any output
+        self.unsafe = ""  # set when the safe state could not be reached
         self._level_v = 0.0  # last volts written to the drive channel
         self._mechanics: dict[str, float] = {}
 
@@ -135,7 +136,7 @@ class Engine:
                     f"{self.sequence.path}: {stray[0]} can only be set on a "
                     "simulated rig; on the bench it is a property of the motor"
                 )
-            raise ConfigError("real rigs need spa stroke and contact radius (not yet in config)")
+            stroke_m_per_v, radius_m = cfg.motor.stroke_m_per_v, cfg.motor.contact_radius_m
         hold_from_s = drive.rise_s + getattr(drive, "return_s", drive.period_s - drive.rise_s)
         timing = CycleTiming(
             period_s=drive.period_s,
@@ -170,12 +171,15 @@ class Engine:
         return results
 
     def _safe_state(self) -> None:
+        """Ramp to 0 V and disable the amplifier; if the DAQ is unreachable, say so loudly."""
+        self.unsafe = ""
         try:
             self.rig.output.drive_idle(self.rig.safe_slew_v_per_s)
-        finally:
-            self._level_v = 0.0
-            self.rig.amplifier.disable()
-            self._emit("status", "outputs at 0 V, amplifier disabled")
+        except (LabrigError, OSError) as exc:
+            self.unsafe = f"outputs could NOT be driven to 0 V: {_one_line(exc)}"
+        self._level_v = 0.0
+        self.rig.amplifier.disable()
+        self._emit("status", self.unsafe or "outputs at 0 V, amplifier disabled")
 
     def _run_point(self, plan: PointPlan, number: int) -> PointResult:
         analysis = MeasuredCycles(plan.timing)
@@ -186,13 +190,15 @@ class Engine:
             self._stream(plan, analysis)
             status = "aborted" if self.control.aborted else "complete"
         except (LabrigError, OSError) as exc:
-            status = f"failed: {' '.join(str(exc).split())}"
+            status = f"failed: {_one_line(exc)}"
         except KeyboardInterrupt:
             self.control.abort("interrupted (Ctrl-C)")
             status = "aborted"
-        finally:
-            self.rig.output.stop()
-            self.rig.sensor.stop()
+        for stop in (self.rig.output.stop, self.rig.sensor.stop):
+            try:
+                stop()
+            except (LabrigError, OSError) as exc:  # the first failure is the one to report
+                status = status if status.startswith("failed") else f"failed: {_one_line(exc)}"
         if status == "aborted" and self.control.abort_reason:
             self._emit("status", f"run {number}: {self.control.abort_reason}")
         result = PointResult(plan, status, analysis.summary(), confirmed)
@@ -215,7 +221,7 @@ class Engine:
         if self.rig.bench is not None:
             from sim_backend.physics import FrictionParams
 
-            self.rig.bench.set_physics(FrictionParams(**plan.physics))  # type: ignore[attr-defined, arg-type]
+            self.rig.bench.set_physics(FrictionParams(**plan.physics))  # type: ignore[arg-type]
         return confirmed
 
     def _stream(self, plan: PointPlan, analysis: MeasuredCycles) -> None:
@@ -280,3 +286,7 @@ class Engine:
     def _emit(self, hook: str, text: str) -> None:
         for listener in self.listeners:
             getattr(listener, hook)(text)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())

@@ -8,15 +8,19 @@ SPA voltage limits, and refuses with the number, the limit and the parameter to 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
-from drivers.errors import ConfigError, LimitError
+from drivers.errors import ConfigError, LabrigError, LimitError
 from drivers.guard import GuardedOutput, SpaLimits
-from drivers.interfaces import Amplifier, AnalogOutput, DisplacementSensor
-from drivers.types import AmplifierSpec
+from drivers.interfaces import Amplifier, AnalogOutput, Device, DisplacementSensor
+from drivers.types import AmplifierSpec, SensorSettings
 from labrig.config import RigConfig
 from labrig.config.resolve import physics_params
+
+if TYPE_CHECKING:
+    from sim_backend.bench import SimBench
 
 MIN_DRIVE_CODES = 100  # fewer DAQ codes over the amplitude and the waveform is a staircase
 
@@ -27,7 +31,7 @@ class Rig:
     output: AnalogOutput
     amplifier: Amplifier
     sensor: DisplacementSensor
-    bench: object | None = None  # the SimBench when any device is simulated
+    bench: SimBench | None = None  # when any device is simulated
 
     @property
     def safe_slew_v_per_s(self) -> float:
@@ -35,17 +39,26 @@ class Rig:
         spec = self.amplifier.spec
         return 0.5 * spec.slew_limit_v_per_s / spec.gain_v_per_v
 
-    def close(self) -> None:
-        """Ramp to 0 V, disable the amplifier, release everything, whatever fails on the way."""
-        try:
-            self.output.drive_idle(self.safe_slew_v_per_s)
-        finally:
+    def close(self) -> list[str]:
+        """Ramp to 0 V, disable the amplifier, release every device, whatever fails on the way.
+
+        Returns what failed, one line each, for the caller to report: a device that cannot
+        be reached must not stop the others from being made safe.
+        """
+        problems = []
+        steps = (
+            ("ramping to 0 V", lambda: self.output.drive_idle(self.safe_slew_v_per_s)),
+            ("disabling the amplifier", self.amplifier.disable),
+            ("closing the output", self.output.close),
+            ("closing the sensor", self.sensor.close),
+            ("closing the amplifier", self.amplifier.close),
+        )
+        for doing, step in steps:
             try:
-                self.amplifier.disable()
-            finally:
-                self.output.close()
-                self.sensor.close()
-                self.amplifier.close()
+                step()
+            except (LabrigError, OSError) as exc:
+                problems.append(f"{doing}: {' '.join(str(exc).split())}")
+        return problems
 
 
 def amplifier_spec(config: RigConfig) -> AmplifierSpec:
@@ -70,15 +83,39 @@ def guarded(output: AnalogOutput, config: RigConfig) -> GuardedOutput:
 
 
 def build_rig(config: RigConfig) -> Rig:
-    """Connect to (or simulate) every device of ``config``."""
-    backends = (config.daq.backend, config.amplifier.backend, config.sensor.backend)
-    if backends != ("sim", "sim", "sim"):
+    """Connect to (or simulate) every device of ``config``; on failure, release what was made."""
+    if (config.amplifier.enable_line, config.amplifier.fault_line) != (None, None):
         raise ConfigError(
-            f"rig {config.name!r}: backends {backends}: only fully simulated rigs can be built "
-            "in this version (real drivers: see docs/bench-wiring.md when they land)"
+            "amplifier.enable_line / fault_line: wiring the MX200's shutdown and fault lines "
+            "is not supported yet; remove them (see drivers/mx200.py)"
         )
+    bench = sim_bench(config) if config.uses_sim else None
+    made: list[Device] = []
+    try:
+        output = guarded(_remember(made, _output(config, bench)), config)
+        amplifier = _remember(made, _amplifier(config, bench))
+        sensor = _remember(made, _sensor(config, bench))
+    except BaseException:
+        for device in reversed(made):
+            device.close()
+        raise
+    sensor.configure(
+        SensorSettings(config.sensor.rate_hz, config.sensor.range_m, config.sensor.averaging)
+    )
+    return Rig(config, output, amplifier, sensor, bench)
+
+
+_D = TypeVar("_D", bound=Device)
+
+
+def _remember(made: list[Device], device: _D) -> _D:
+    made.append(device)
+    return device
+
+
+def sim_bench(config: RigConfig) -> SimBench:
+    """The simulated bench a config describes (physics, amplifier, sensor model, seed)."""
     from sim_backend.bench import SensorModel, SimBench
-    from sim_backend.devices import SimAmplifier, SimAnalogOutput, SimSensor
 
     s = config.sensor
     model = SensorModel(
@@ -89,7 +126,7 @@ def build_rig(config: RigConfig) -> Rig:
         noise_m=s.noise_m,
         bandwidth_hz=s.bandwidth_hz,
     )
-    bench = SimBench(
+    return SimBench(
         physics_params(config.sim.preset, config.sim.physics),
         amplifier_spec(config),
         model,
@@ -98,12 +135,53 @@ def build_rig(config: RigConfig) -> Rig:
         seed=config.sim.seed,
         realtime=config.sim.realtime,
     )
-    return Rig(
-        config,
-        guarded(SimAnalogOutput(bench, config.daq.device), config),
-        SimAmplifier(bench),
-        SimSensor(bench, s.model, sync_on_ao=s.sync == "ao-start-trigger"),
-        bench,
+
+
+def _output(config: RigConfig, bench: SimBench | None) -> AnalogOutput:
+    daq = config.daq
+    if daq.backend == "sim":
+        from sim_backend.devices import SimAnalogOutput
+
+        assert bench is not None
+        return SimAnalogOutput(bench, daq.device)
+    from drivers.ni6733 import NI6733Output
+
+    return NI6733Output(daq.device, daq.grpc_target, daq.export_start_trigger)
+
+
+def _amplifier(config: RigConfig, bench: SimBench | None) -> Amplifier:
+    if config.amplifier.backend == "sim":
+        from sim_backend.devices import SimAmplifier
+
+        assert bench is not None
+        return SimAmplifier(bench)
+    from drivers.mx200 import MX200
+
+    return MX200(amplifier_spec(config))
+
+
+def _sensor(config: RigConfig, bench: SimBench | None) -> DisplacementSensor:
+    s = config.sensor
+    if s.backend == "sim":
+        from sim_backend.devices import SimSensor
+
+        assert bench is not None
+        return SimSensor(bench, s.model, sync_on_ao=s.sync == "ao-start-trigger")
+    if s.backend == "ni-ai":
+        from drivers.ni_ai_sensor import NIAnalogSensor
+
+        assert s.ai_channel is not None and s.scale_m_per_v is not None  # check_rig made sure
+        return NIAnalogSensor(
+            s.ai_channel,
+            s.scale_m_per_v,
+            s.range_m,
+            model=s.model,
+            grpc_target=config.daq.grpc_target,
+            start_trigger=s.start_trigger,
+        )
+    raise ConfigError(
+        f"sensor.backend = {s.backend!r}: its driver is not wired into rigs yet; "
+        "use 'sim' or 'ni-ai'"
     )
 
 

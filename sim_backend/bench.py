@@ -23,6 +23,7 @@ from sim_backend.physics import FrictionParams, Rotor
 from sim_backend.physics.spa import SpaResponse
 
 # NI PCI-6733: 8 outputs, 16 bit over a fixed ±10 V, 1 MS/s, 16,384-sample FIFO.
+REALTIME_SLACK_S = 0.1  # behind the wall clock by more than this, a paced bench re-anchors
 NI6733_LIMITS = OutputLimits(tuple(f"ao{i}" for i in range(8)), -10.0, 10.0, 16, 1e6, 16_384)
 
 
@@ -96,9 +97,13 @@ class SimBench:
         self.tick += ticks
         self.spa_v = float(spa_v[-1]) if ticks else self.spa_v
         if self.realtime:
-            lag_s = self._wall_start_s + self.time_s - time.monotonic()
-            if lag_s > 0:
-                time.sleep(lag_s)
+            ahead_s = self._wall_start_s + self.time_s - time.monotonic()
+            if ahead_s > 0:
+                time.sleep(ahead_s)
+            elif ahead_s < -REALTIME_SLACK_S:
+                # the bench sat idle (nobody asked for time): resume the pace from now
+                # instead of racing to catch up
+                self._wall_start_s = time.monotonic() - self.time_s
 
 
 class _OutputState:

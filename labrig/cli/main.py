@@ -15,6 +15,7 @@ from drivers.errors import ConfigError, DriverError, LabrigError, LimitError
 from labrig import __version__
 from labrig.cli import (
     config_cmd,
+    emulate_cmd,
     export_cmd,
     gui_cmd,
     inspect_cmd,
@@ -26,7 +27,16 @@ from labrig.cli import (
 # Exit codes, shared by every command.
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
-COMMANDS = (config_cmd, run_cmd, inspect_cmd, export_cmd, simulate_cmd, reproduce_cmd, gui_cmd)
+COMMANDS = (
+    config_cmd,
+    run_cmd,
+    inspect_cmd,
+    export_cmd,
+    simulate_cmd,
+    reproduce_cmd,
+    gui_cmd,
+    emulate_cmd,
+)
 
 
 class _Parser(argparse.ArgumentParser):

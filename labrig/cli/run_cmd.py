@@ -73,7 +73,8 @@ def run_sequence(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGINT, previous)
             recording.close()
     finally:
-        rig.close()
+        for problem in rig.close():
+            print(f"labrig: warning: {problem}", file=sys.stderr)
     status = next((r.status for r in results if r.status != "complete"), "complete")
     if len(results) < len(engine.plans) and status == "complete":
         status = "aborted"
@@ -82,7 +83,9 @@ def run_sequence(args: argparse.Namespace) -> int:
     else:
         print(summary_table(results))
         print(f"\n{status}: {len(results)} of {len(engine.plans)} runs recorded in {out}")
-    return 0 if status == "complete" else 1
+    if engine.unsafe:
+        print(f"labrig: WARNING: {engine.unsafe}", file=sys.stderr)
+    return 0 if status == "complete" and not engine.unsafe else 1
 
 
 def ask_at_terminal(name: str, value: float) -> float:

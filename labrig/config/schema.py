@@ -66,9 +66,19 @@ class SensorConfig:
     data_port: int = _opt(10001, ge=1, le=65535)
     header_order: str = _opt("count-size", choices=("count-size", "size-count"))
     serial_port: str | None = _opt(None, doc="capancdt61x4: COM3, /dev/ttyUSB0 or a pyserial URL")
+    start_trigger: str | None = _opt(None, doc="ni-ai: trigger terminal, e.g. /Dev2/RTSI0")
     address: int = _opt(126, ge=0, le=126, doc="capancdt61x4 RS-485 address")
     ai_channel: str | None = _opt(None, doc="ni-ai: physical channel, e.g. Dev2/ai0")
     scale_m_per_v: float | None = _opt(None, doc="ni-ai: metres per volt of the analog output")
+
+
+@dataclass(frozen=True)
+class MotorConfig:
+    """What the analysis of a real rig needs to know of the motor (a simulated rig takes
+    both from its physics preset)."""
+
+    contact_radius_m: float = _opt(2e-3, gt=0, doc="rotor radius where the SPAs grip, m")
+    stroke_m_per_v: float = _opt(2.34e-9, gt=0, doc="SPA shear stroke per volt, m/V")
 
 
 @dataclass(frozen=True)
@@ -89,6 +99,7 @@ class RigConfig:
     amplifier: AmplifierConfig = field(default_factory=AmplifierConfig)
     spa: SpaConfig = field(default_factory=SpaConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
+    motor: MotorConfig = field(default_factory=MotorConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
     @property

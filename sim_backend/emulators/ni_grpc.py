@@ -348,7 +348,7 @@ class _Service:
         task = self.system.task(request.task.name)
         if note["attribute"] != 0x192B:  # DAQmx_Write_TotalSampPerChanGenerated
             raise self._no_attribute("GetWriteAttributeUInt64", note["attribute"], task.name)
-        return self.pb.GetWriteAttributeUInt64Response(value=task.generated)
+        return self.pb.GetWriteAttributeUInt64Response(value=self.system.generated(task))
 
     def SetBufferAttributeUInt32(self, request: Any, note: dict[str, Any]) -> None:
         note.update(samples_per_channel=request.value, value=request.value)

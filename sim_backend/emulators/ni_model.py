@@ -407,6 +407,14 @@ class NiSystem:
             if other.state == ARMED and _same_terminal(other.start_trigger, terminal):
                 self._fire(other)
 
+    def generated(self, task: Task) -> int:
+        """Samples the task has output: the sink's own clock says, if it has one (a SimBench
+        outputs at its virtual pace); otherwise everything handed over is output."""
+        clock = getattr(self.sink, "generated", None)
+        if task.kind == "ao" and task.state == RUNNING and clock is not None:
+            return int(clock(task.name))
+        return task.generated
+
     def fire_trigger(self, terminal: str) -> int:
         """An external edge on ``terminal``: fire the tasks armed on it; how many fired."""
         with self._lock:

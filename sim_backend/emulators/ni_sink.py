@@ -35,6 +35,10 @@ class AoSink(Protocol):
     def stop(self, task: str) -> None:
         """Output has ended (finite task done, StopTask or ClearTask); the DAC holds its value."""
 
+    # A sink may also have ``generated(task) -> int``: how many samples its own clock has
+    # output. The emulator then reports that as DAQmx_Write_TotalSampPerChanGenerated, so a
+    # client that keeps a continuous stream fed sees the bench's pace, not the wire's.
+
 
 class AiSource(Protocol):
     """Supplies what an emulated AI task measures."""

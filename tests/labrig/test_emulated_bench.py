@@ -1,0 +1,112 @@
+"""The real drivers end to end: `labrig run` on configs/bench-emulated.toml against
+`labrig emulate` in a subprocess — NI 6733 AO through the unmodified nidaqmx gRPC client,
+the sensor read on an emulated AI card — agreeing with the in-process simulated rig."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+import labrig.recording
+from labrig.cli.main import main
+
+ROOT = Path(__file__).resolve().parents[2]
+DEMO = ROOT / "configs" / "sequences" / "demo.toml"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def emulated_rig(tmp_path: Path) -> Iterator[tuple[Path, subprocess.Popen[str]]]:
+    text = (ROOT / "configs" / "bench-emulated.toml").read_text(encoding="utf-8")
+    text = text.replace("127.0.0.1:31763", f"127.0.0.1:{free_port()}")
+    text = text.replace("command_port = 10023", f"command_port = {free_port()}")
+    text = text.replace("data_port = 10001", f"data_port = {free_port()}")
+    rig = tmp_path / "bench-emulated.toml"
+    rig.write_text(text, encoding="utf-8")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "labrig", "emulate", "--rig", str(rig)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    assert proc.stdout is not None
+    lines = [proc.stdout.readline() for _ in range(4)]
+    assert lines[-1].startswith("Ctrl-C stops"), lines
+    yield rig, proc
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=10)
+
+
+def run_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict:
+    code = main(["run", str(DEMO), "--json", *args])
+    out = json.loads(capsys.readouterr().out)
+    out["code"] = code
+    return out
+
+
+def test_real_drivers_against_the_emulator_agree_with_the_simulated_rig(
+    emulated_rig: tuple[Path, subprocess.Popen[str]],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    rig, _ = emulated_rig
+    emulated = run_json(capsys, "--rig", str(rig), "--out", str(tmp_path / "emulated.h5"))
+    simulated = run_json(capsys, "--out", str(tmp_path / "simulated.h5"))
+    assert emulated["code"] == simulated["code"] == 0
+    for e, s in zip(emulated["points"], simulated["points"], strict=True):
+        noise = 3 * s["std_step_rad"] / s["cycles"] ** 0.5
+        assert abs(e["mean_step_rad"] - s["mean_step_rad"]) <= noise, (e, s)
+    with labrig.recording.open(tmp_path / "emulated.h5") as f:
+        run = f.runs[0]
+        assert run.end_state == "complete"
+        backends = [d.backend for d in run.devices]
+        assert backends == ["nidaqmx", "mx200", "ni-ai"]
+        assert "gRPC" in run.devices[0].address
+
+
+def test_emulator_killed_mid_run_fails_the_run_and_keeps_the_data(
+    emulated_rig: tuple[Path, subprocess.Popen[str]], tmp_path: Path
+) -> None:
+    rig, proc = emulated_rig
+    seq = tmp_path / "long.toml"
+    seq.write_text("[run]\ncycles = 200000\n", encoding="utf-8")  # minutes of drive
+    out = tmp_path / "killed.h5"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "labrig", "run", str(seq), "--rig", str(rig), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        if out.exists():
+            with labrig.recording.open(out) as f:
+                if f.runs and f.runs[0].streams["displacement"].samples > 20_000:
+                    break
+        time.sleep(0.1)
+    proc.kill()
+    _, stderr = run.communicate(timeout=60)
+    assert run.returncode == 1, stderr
+    assert "Traceback" not in stderr
+    assert "could NOT be driven to 0 V" in stderr  # the DAQ went with the emulator: say so
+    with labrig.recording.open(out) as f:
+        (kept,) = f.runs
+        assert kept.end_state.startswith("failed: ")
+        assert "gRPC" in kept.end_state
+        assert kept.streams["displacement"].samples > 20_000
