@@ -22,15 +22,33 @@ from drivers.errors import ConfigError, DeviceFault, LabrigError
 from drivers.types import OutputMode, OutputSetup, SampleBlock
 from labrig.analysis.measured import CycleTiming, MeasuredCycles
 from labrig.analysis.steps import CycleResult, StepSummary
+from labrig.config import RigConfig
 from labrig.config.resolve import physics_params
 from labrig.rig import Rig, preflight, require_preflight
 from labrig.sequence import MECHANICAL, Point
 from labrig.sequence import Sequence as SequenceFile
+from labrig.waveforms import PowerDrive, SawtoothDrive
 
 WRITE_AHEAD_S = 0.05  # drive queued ahead of the output: > one sensor block, < a pause's lag
 READ_TIMEOUT_S = 1.0
 
 AskOperator = Callable[[str, float], float]  # (parameter, value to set) -> value confirmed
+
+
+def cycle_timing(
+    drive: PowerDrive | SawtoothDrive, config: RigConfig, stroke_m_per_v: float, radius_m: float
+) -> CycleTiming:
+    """What the measured-step analysis needs to know of a drive on a rig."""
+    hold_from_s = drive.rise_s + getattr(drive, "return_s", drive.period_s - drive.rise_s)
+    return CycleTiming(
+        period_s=drive.period_s,
+        rise_s=drive.rise_s,
+        hold_from_s=min(hold_from_s, drive.period_s),
+        direction=1 if drive.direction == "forward" else -1,
+        phi0_rad=stroke_m_per_v * drive.amplitude_v / radius_m,
+        sensor_radius_m=config.sensor.radius_m,
+        sensor_lag_s=1.0 / (2.0 * np.pi * config.sensor.bandwidth_hz),
+    )
 
 
 class RunControl:
@@ -137,16 +155,7 @@ class Engine:
                     "simulated rig; on the bench it is a property of the motor"
                 )
             stroke_m_per_v, radius_m = cfg.motor.stroke_m_per_v, cfg.motor.contact_radius_m
-        hold_from_s = drive.rise_s + getattr(drive, "return_s", drive.period_s - drive.rise_s)
-        timing = CycleTiming(
-            period_s=drive.period_s,
-            rise_s=drive.rise_s,
-            hold_from_s=min(hold_from_s, drive.period_s),
-            direction=1 if drive.direction == "forward" else -1,
-            phi0_rad=stroke_m_per_v * drive.amplitude_v / radius_m,
-            sensor_radius_m=cfg.sensor.radius_m,
-            sensor_lag_s=1.0 / (2.0 * np.pi * cfg.sensor.bandwidth_hz),
-        )
+        timing = cycle_timing(drive, cfg, stroke_m_per_v, radius_m)
         seed = cfg.sim.seed if self.rig.bench is not None else None
         gain = cfg.amplifier.gain_v_per_v
         return PointPlan(point, spa_v / gain, timing, physics, seed)
@@ -184,6 +193,8 @@ class Engine:
     def _run_point(self, plan: PointPlan, number: int) -> PointResult:
         analysis = MeasuredCycles(plan.timing)
         confirmed = self._set_mechanics(plan)
+        if self.rig.bench is not None and plan.seed is not None:
+            self.rig.bench.start_run(plan.seed, number)  # each run its own, repeatable noise
         for listener in self.listeners:
             listener.point_started(plan, number, len(self.plans), self.rig, confirmed)
         try:

@@ -21,6 +21,7 @@ from labrig.config.resolve import physics_params
 
 if TYPE_CHECKING:
     from sim_backend.bench import SimBench
+    from sim_backend.physics import FrictionParams
 
 MIN_DRIVE_CODES = 100  # fewer DAQ codes over the amplitude and the waveform is a staircase
 
@@ -113,8 +114,9 @@ def _remember(made: list[Device], device: _D) -> _D:
     return device
 
 
-def sim_bench(config: RigConfig) -> SimBench:
-    """The simulated bench a config describes (physics, amplifier, sensor model, seed)."""
+def sim_bench(config: RigConfig, params: FrictionParams | None = None) -> SimBench:
+    """The simulated bench a config describes (physics, amplifier, sensor model, seed);
+    ``params`` replaces the config's physics (a replay uses the recorded ones)."""
     from sim_backend.bench import SensorModel, SimBench
 
     s = config.sensor
@@ -127,7 +129,7 @@ def sim_bench(config: RigConfig) -> SimBench:
         bandwidth_hz=s.bandwidth_hz,
     )
     return SimBench(
-        physics_params(config.sim.preset, config.sim.physics),
+        params or physics_params(config.sim.preset, config.sim.physics),
         amplifier_spec(config),
         model,
         rate_hz=config.daq.rate_hz,

@@ -42,7 +42,11 @@ class RecordingListener(RunListener):
             streams=(StreamSetup(STREAM, cfg.sensor.rate_hz),),
             sequence_text=self.sequence.text,
             sequence=tomllib.loads(self.sequence.text),
-            simulation=Simulation(plan.seed, plan.physics) if plan.seed is not None else None,
+            simulation=(
+                Simulation(plan.seed, plan.physics, rig.bench.run_start)
+                if plan.seed is not None and rig.bench is not None
+                else None
+            ),
             devices=(rig.output.info, rig.amplifier.info, rig.sensor.info),
         )
         self._writer = self.recorder.start_run(setup)

@@ -19,7 +19,7 @@ import numpy as np
 from drivers.errors import DeviceFault, LimitError
 from drivers.types import AmplifierSpec, OutputLimits, OutputMode, OutputSetup, SampleStatus
 from sim_backend.filters import OnePoleLowPass, SlewLimiter
-from sim_backend.physics import FrictionParams, Rotor
+from sim_backend.physics import FrictionParams, Rotor, RotorState
 from sim_backend.physics.spa import SpaResponse
 
 # NI PCI-6733: 8 outputs, 16 bit over a fixed ±10 V, 1 MS/s, 16,384-sample FIFO.
@@ -78,10 +78,44 @@ class SimBench:
         self.amp = _AmplifierState(amplifier, rate_hz)
         self.sensor = _SensorState(sensor, round(decimation), rate_hz, seed)
         self.spa_v = 0.0  # last voltage at the SPA, for monitors
+        self.run_start: dict[str, float] = {}  # the state `start_run` saw, for the record
 
     @property
     def time_s(self) -> float:
         return self.tick / self.rate_hz
+
+    def start_run(self, seed: int, run_number: int) -> dict[str, float]:
+        """Give the next run its own noise, seeded by (seed, run number), and return the
+        bench's state now — what `restore` needs to repeat the run exactly."""
+        self.sensor.rng = np.random.default_rng([seed, run_number])
+        self.run_start = {
+            "run_number": run_number,
+            "angle_rad": self.rotor.state.angle_rad,
+            "sensor_offset_m": self.sensor.offset_m,
+            "level_v": float(self.ao.hold_v[self.ao.drive_index]) if self.ao.setup else 0.0,
+        }
+        return self.run_start
+
+    def restore(self, state: dict[str, float], seed: int) -> None:
+        """Put a fresh bench at rest where a recorded run started (see `start_run`)."""
+        level_v = float(state.get("level_v", 0.0))
+        spa_v = float(
+            np.clip(
+                self.amplifier_spec.gain_v_per_v * level_v,
+                self.amplifier_spec.output_min_v,
+                self.amplifier_spec.output_max_v,
+            )
+        )
+        params = self.rotor.params
+        x_m = spa_v * params.stroke_m_per_v
+        angle = float(state.get("angle_rad", 0.0))
+        self.rotor = Rotor(params, self.rate_hz, RotorState(angle, 0.0, 0, x_m, x_m))
+        self.spa = SpaResponse(params, self.rate_hz, spa_v)
+        self.amp.slew.level = self.amp.low_pass.level = self.spa_v = spa_v
+        self.ao.hold_v = np.full_like(self.ao.hold_v, level_v)
+        self.sensor.low_pass.level = self.sensor_model.radius_m * angle
+        self.sensor.offset_m = float(state.get("sensor_offset_m", self.sensor.offset_m))
+        self.start_run(seed, int(state.get("run_number", 1)))
 
     def set_physics(self, params: FrictionParams) -> None:
         """Change load, preload, ... between runs; the rotor keeps its angle and state."""

@@ -26,6 +26,7 @@ __all__ = [
     "SpaConfig",
     "load_rig",
     "read_toml",
+    "rig_from_text",
     "to_toml",
 ]
 
@@ -41,6 +42,17 @@ def read_toml(path: Path) -> dict[str, object]:
         raise ConfigError(f"{path}: cannot be read ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def rig_from_text(text: str, where: str) -> RigConfig:
+    """A rig config from TOML text (e.g. the one a recording holds); ``where`` names it."""
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{where}: not valid TOML: {exc}") from None
+    config = build(RigConfig, table, where)
+    check_rig(config, where)
+    return config
 
 
 def load_rig(path: Path | None = None) -> RigConfig:

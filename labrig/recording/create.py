@@ -101,6 +101,7 @@ def new_run(
         sim.attrs["NX_class"] = "NXcollection"
         sim.attrs["seed"] = setup.simulation.seed
         write_tree(sim.create_group(layout.PHYSICS, track_order=True), setup.simulation.physics)
+        write_tree(sim.create_group(layout.START, track_order=True), setup.simulation.start)
     devices = run.create_group(layout.DEVICES)
     devices.attrs["NX_class"] = "NXcollection"
     for i, device in enumerate(setup.devices):

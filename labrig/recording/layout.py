@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import Any
 
 FORMAT_NAME = "labrig-recording"  # root attribute `labrig_format`: marks a labrig file
-FORMAT_VERSION = "1.0"  # root attribute `labrig_format_version`: "major.minor"
+FORMAT_VERSION = "1.1"  # root attribute `labrig_format_version`: "major.minor"
 FORMAT_MAJOR = 1  # a reader reads every minor version of the majors it knows
 
 # Lowest and highest HDF5 object formats used: v110 is the oldest that allows SWMR, and
@@ -22,6 +22,7 @@ STEPS = "steps"
 BLOCKS = "blocks"  # subgroup of a sensor group: one row per received SampleBlock
 PARAMETERS, RIG_CONFIG, SEQUENCE = "parameters", "rig_config", "sequence"
 SIMULATION, PHYSICS, DEVICES = "simulation", "physics", "devices"
+START = "start"  # format 1.1: the simulated bench's state when the run started
 END_STATE, END_TIME = "end_state", "end_time"
 # A second way to every run, by object reference, appended to in SWMR mode once the run is
 # laid out; the reader falls back to it if a crash while laying out a later run left the

@@ -197,7 +197,8 @@ class Run:
         with self._reading(layout.SIMULATION):
             group = self._group[layout.SIMULATION]
             physics = read_tree(group[layout.PHYSICS])
-            return Simulation(seed=int(group.attrs["seed"]), physics=physics)
+            start = read_tree(group[layout.START]) if layout.START in group else {}  # 1.1
+            return Simulation(seed=int(group.attrs["seed"]), physics=physics, start=start)
 
     @property
     def devices(self) -> tuple[DeviceInfo, ...]:

@@ -60,6 +60,8 @@ class Simulation:
 
     seed: int
     physics: Mapping[str, float]  # every physics parameter by name, SI units
+    # the bench at the run's start, by name (format 1.1): what a replay starts from
+    start: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,94 @@
+"""Re-run a recorded drive through the simulated bench and analyse it like the original.
+
+The drive is replayed exactly as it was written to the DAQ, from the bench state the record
+holds (format 1.1), with the recorded physics and the run's own noise seed — so a simulated
+run comes back step for step — or with a physics preset, to hold a measured run against the
+model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.errors import ConfigError
+from drivers.types import OutputMode, OutputSetup
+from labrig.analysis.measured import MeasuredCycles
+from labrig.analysis.steps import StepSummary
+from labrig.config import rig_from_text
+from labrig.config.resolve import physics_params
+from labrig.engine import cycle_timing
+from labrig.recording.reader import Run
+from labrig.rig import sim_bench
+from labrig.sequence import MECHANICAL, DriveSpec
+from labrig.waveforms import PowerDrive, SawtoothDrive
+
+STREAM = "displacement"
+
+
+@dataclass(frozen=True)
+class Replay:
+    recorded: StepSummary
+    replayed: StepSummary
+    physics_from: str  # "the record" or "preset <name>"
+
+
+def replay(run: Run, preset: str | None = None) -> Replay:
+    from sim_backend.devices import SimAnalogOutput, SimSensor
+    from sim_backend.physics import FrictionParams
+
+    recorded, drive_record = run.steps, run.drive
+    if recorded is None or drive_record is None or STREAM not in run.streams:
+        raise ConfigError(f"run {run.number}: no drive, sensor stream or step table to replay")
+    config = rig_from_text(run.rig_config_toml, f"run {run.number} rig config")
+    simulation = run.simulation
+    if preset is None and simulation is None:
+        raise ConfigError(f"run {run.number} was measured, not simulated: give --preset NAME")
+    if preset is None:
+        assert simulation is not None
+        params = FrictionParams(**simulation.physics)  # type: ignore[arg-type]
+        seed, start, source = simulation.seed, dict(simulation.start), "the record"
+    else:
+        mechanics = {k: float(run.parameters[k]) for k in MECHANICAL if k in run.parameters}
+        params = physics_params(preset, mechanics)
+        seed, start, source = config.sim.seed, {}, f"preset {preset}"
+
+    bench = sim_bench(config, params)
+    bench.restore(start, seed)
+    output = SimAnalogOutput(bench)
+    sensor = SimSensor(
+        bench, config.sensor.model, sync_on_ao=config.sensor.sync == "ao-start-trigger"
+    )
+    channels = drive_record.channels
+    samples = np.stack([drive_record.daq_v(c) for c in channels])
+    output.configure(OutputSetup(channels, drive_record.rate_hz, OutputMode.CONTINUOUS))
+    output.write(samples)
+    sensor.start()
+    output.start()
+
+    drive = _drive(run)
+    stroke_m_per_v, radius_m = params.stroke_m_per_v, params.radius_m
+    analysis = MeasuredCycles(cycle_timing(drive, config, stroke_m_per_v, radius_m))
+    for cycle in recorded.cycles:
+        analysis.add_cycle(cycle.start_s)
+    wanted, got = run.streams[STREAM].samples, 0
+    while got < wanted and output.samples_generated < samples.shape[1]:
+        block = sensor.read(timeout_s=1.0)
+        if got + len(block) > wanted:  # the original stopped here
+            block = dataclasses.replace(
+                block,
+                displacement_m=block.displacement_m[: wanted - got],
+                status=block.status[: wanted - got],
+                raw=block.raw[: wanted - got],
+            )
+        got += len(block)
+        analysis.add_block(block)
+    return Replay(recorded, analysis.summary(), source)
+
+
+def _drive(run: Run) -> PowerDrive | SawtoothDrive:
+    fields = {f.name for f in dataclasses.fields(DriveSpec)}
+    spec = DriveSpec(**{k: v for k, v in run.parameters.items() if k in fields})
+    return spec.build()
