@@ -62,6 +62,34 @@ def engine_and_bare() -> tuple[float, float, int]:
     return engine_s, time.perf_counter() - start, ticks
 
 
+def chain_vs_integrator() -> tuple[float, float]:
+    """Seconds per million drive samples: the whole simulated chain (DAQ quantisation,
+    amplifier, SPA, rotor, sensor) driven through its devices, and the bare `Rotor`."""
+    from drivers.types import OutputMode, OutputSetup
+    from labrig.config import load_rig
+    from labrig.rig import sim_bench
+    from labrig.waveforms import PowerDrive
+    from sim_backend.devices import SimAnalogOutput, SimSensor
+    from sim_backend.physics import FrictionParams, Rotor
+
+    spa_v = PowerDrive(100.0, 500.0, 10.0, 1e-3, 20e-6).samples(1e6, 500)  # 1 s
+    bench = sim_bench(load_rig(None))
+    output, sensor = SimAnalogOutput(bench), SimSensor(bench, "capaNCDT")
+    output.configure(OutputSetup(("ao0",), 1e6, OutputMode.CONTINUOUS))
+    output.write(spa_v / 20.0)
+    sensor.start()
+    output.start()
+    start = time.perf_counter()
+    while output.samples_generated < spa_v.size - 20_000:
+        sensor.read(1.0)
+    chain_s = (time.perf_counter() - start) / (output.samples_generated / 1e6)
+    rotor, x_m = Rotor(FrictionParams(), 1e6), spa_v * 2.34e-9
+    start = time.perf_counter()
+    for i in range(0, x_m.size, 10_000):
+        rotor.advance(x_m[i : i + 10_000])
+    return chain_s, time.perf_counter() - start
+
+
 def main() -> None:
     engine_and_bare()  # warm: numba caches, imports
     commands = [command_run() for _ in range(RUNS)]
@@ -71,6 +99,9 @@ def main() -> None:
     engine_s = statistics.median(r[0] for r in inproc)
     bare_s = statistics.median(r[1] for r in inproc)
     ticks = inproc[0][2]
+    chains = [chain_vs_integrator() for _ in range(RUNS)]
+    chain_s = statistics.median(c[0] for c in chains)
+    rotor_s = statistics.median(c[1] for c in chains)
     print(f"machine: {platform.node()} {platform.machine()}, python {platform.python_version()}")
     print(
         f"labrig run paper-fig10 (72 points x 20 cycles, recording): median {wall:.2f} s "
@@ -84,7 +115,11 @@ def main() -> None:
         f"bare physics, same points and samples:      {bare_s:.2f} s "
         f"({bare_s / ticks * 1e9:.0f} ns/sample)"
     )
-    print(f"simulated bench / bare physics: {engine_s / bare_s:.2f}x")
+    print(f"engine on the simulated bench / bare physics: {engine_s / bare_s:.2f}x")
+    print(
+        f"simulated chain through its devices: {chain_s * 1e3:.1f} ns/sample; bare integrator "
+        f"{rotor_s * 1e3:.1f} ns/sample: the bench adds {chain_s / rotor_s:.1f}x"
+    )
 
 
 if __name__ == "__main__":
