@@ -176,7 +176,7 @@ class CapaNCDT6200(DisplacementSensor):
                     f"{self._name}: no in-range value to zero on within {self._timeout_s:g} s"
                 )
             if not stream.pump(_QUIET_S):
-                stream.flush()
+                stream.flush_if_quiet()
 
     def start(self) -> None:
         """Set the trigger mode and connect the data port: the controller starts sending."""
@@ -201,8 +201,9 @@ class CapaNCDT6200(DisplacementSensor):
             if remaining <= 0:
                 break
             if not stream.pump(min(remaining, _QUIET_S)):
-                stream.flush()
-        stream.flush()
+                stream.flush_if_quiet()
+        if not assembler.pending:
+            stream.flush_if_quiet()
         if not assembler.pending:
             if stream.closed_by_peer:
                 raise DriverError(f"{stream.name}: connection closed by the controller")
@@ -363,7 +364,13 @@ class _DataStream:
             self._take(self._decode(self._decoder.feed, chunk))
 
     def flush(self) -> None:
+        """The stream has ended: take a complete packet that no successor confirms."""
         self._take(self._decode(lambda _: self._decoder.flush(), b""))
+
+    def flush_if_quiet(self) -> None:
+        """Flush once no byte has come for a while: the controller sends a packet in one go."""
+        if self.closed_by_peer or time.monotonic() - self.last_data_s >= _QUIET_S:
+            self.flush()
 
     def _decode(
         self, step: Callable[[bytes], list[Frames | Gap]], chunk: bytes
