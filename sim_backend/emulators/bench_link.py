@@ -68,6 +68,8 @@ class BenchLink:
         return np.repeat(volts[None, :], len(channels), axis=0)
 
     # --- the capaNCDT emulators' DisplacementSource -----------------------------------------
+    # Their streams are free-running (t from the emulator's own start), so their times are
+    # not yet aligned with the drive's start trigger; rigs do not build capaNCDT backends yet.
 
     def displacement_m(self, t_s: np.ndarray) -> np.ndarray:
         """The sensor's reading at each of ``t_s``: the bench's own samples, nearest in time."""
@@ -91,6 +93,10 @@ class BenchLink:
 
     def _take(self, n: int) -> np.ndarray:
         self._arm_sensor()
+        if self.bench.sensor.start_tick < 0:
+            # no drive has started yet: the sensor sees the rotor at rest, and waiting for
+            # samples here would hold the lock the drive's start needs
+            return np.full(n, self.bench.sensor.last_reading_m)
         while sum(p.size for p in self._pending) < n:
             block = self._sensor.read(timeout_s=1.0)
             self._pending.append(block.displacement_m + self.bench.sensor.offset_m)
