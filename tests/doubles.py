@@ -9,11 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from drivers import Amplifier as AmplifierBase
 from drivers import (
-    AmplifierSpec,
     AnalogOutput,
-    DeviceFault,
     DeviceInfo,
     DisplacementSensor,
     DriverError,
@@ -27,6 +24,7 @@ from drivers import (
     SensorSettings,
 )
 from drivers.limits import check_samples, check_setup
+from drivers.mx200 import MX200
 
 
 class MemoryOutput(AnalogOutput):
@@ -152,36 +150,8 @@ class StageSensor(DisplacementSensor):
         self._streaming = False
 
 
-class ConfiguredAmplifier(AmplifierBase):
-    """An analog amplifier known only by its spec; a fault can be set by the test."""
+class FaultyAmplifier(MX200):
+    """The configured MX200, with a fault the test can set (the real one cannot report any)."""
 
-    def __init__(self, spec: AmplifierSpec) -> None:
-        self._spec, self._enabled = spec, False
-        self.injected_fault: str | None = None
-
-    @property
-    def info(self) -> DeviceInfo:
-        return DeviceInfo("amplifier", "test", "configured amplifier")
-
-    @property
-    def spec(self) -> AmplifierSpec:
-        return self._spec
-
-    def enable(self) -> None:
-        if self.injected_fault:
-            raise DeviceFault(f"amplifier: {self.injected_fault}")
-        self._enabled = True
-
-    def disable(self) -> None:
-        self._enabled = False
-
-    @property
-    def enabled(self) -> bool:
-        return self._enabled
-
-    @property
-    def fault(self) -> str | None:
-        return self.injected_fault
-
-    def close(self) -> None:
-        self.disable()
+    def inject(self, fault: str) -> None:
+        self._fault = fault

@@ -15,7 +15,7 @@ from drivers import (
     SampleStatus,
     SensorSettings,
 )
-from tests.doubles import ConfiguredAmplifier, MemoryOutput, StageSensor
+from tests.doubles import FaultyAmplifier, MemoryOutput, StageSensor
 
 RATE_HZ = 100_000.0
 
@@ -96,9 +96,9 @@ def test_sensor_flags_out_of_range() -> None:
 
 def test_amplifier_fault_refuses_enable() -> None:
     spec = AmplifierSpec(20.0, -10, 10, 0, 200, 0.2, 0.05, 6e-9, 2e5)
-    amp = ConfiguredAmplifier(spec)
+    amp = FaultyAmplifier(spec)
     amp.enable()
     assert amp.enabled and amp.fault is None
-    amp.injected_fault = "over-current"
+    amp.inject("over-current")
     with pytest.raises(DeviceFault, match="over-current"):
         amp.enable()
