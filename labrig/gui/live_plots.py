@@ -3,8 +3,9 @@ the sweep's result as it grows (mean step against the innermost swept parameter,
 per value of the others: the paper's Fig. 10 when the sweep is load × n).
 
 Data arrive in batches (`bridge.LiveBatch`) and wait until the next frame; a frame timer
-moves them into rolling traces and redraws. Traces are downsampled to the pixels and
-clipped to the view, so 10^6 points in view stay fluid. The time plots follow the newest
+moves them into rolling traces and redraws. Each frame draws only the visible part of a
+trace, reduced to its envelope per pixel column (`decimate.envelope`), so 10^6 points in
+view stay fluid. The time plots follow the newest
 data until the user zooms or pans (drag a box to zoom, right-click for "View All"), and
 follow again when "follow" is ticked.
 """
@@ -32,14 +33,28 @@ from PySide6.QtWidgets import (
 
 from labrig.engine import PointResult
 from labrig.gui.bridge import LiveBatch, PointStart
-from labrig.gui.plot_style import PALETTE, ScaledAxis, fast_curve, new_plot
+from labrig.gui.decimate import envelope
+from labrig.gui.plot_style import PALETTE, ScaledAxis, envelope_curve, new_plot
 from labrig.gui.rolling import RollingTrace
 
-FRAME_INTERVAL_MS = 20  # 50 frames/s asked; each frame redraws only if something changed
+# 40 frames/s asked (each frame redraws only if something changed): above the 30 wanted,
+# with room for a frame to take longer than usual without frames running back to back.
+FRAME_INTERVAL_MS = 25
+STEPS_INTERVAL_S = 0.2  # the step plot gains ~10 points a frame: 5 redraws/s show it grow
 DRIVE_POINTS = 2_000_000  # 2 s at 1 MS/s
 SENSOR_POINTS = 2_000_000  # 20 s at 100 kS/s
 WINDOWS_S = (0.01, 0.1, 1.0, 10.0)
+MAX_STEP_SYMBOLS = 400
 TIME_LABEL = "time since the run started (s)"
+
+
+def _y_range(values: np.ndarray) -> tuple[float, float]:
+    finite = values[np.isfinite(values)]
+    if not finite.size:
+        return (-1.0, 1.0)
+    lo, hi = float(finite.min()), float(finite.max())
+    pad = 0.1 * (hi - lo) or max(abs(hi), 1.0) * 0.1  # room for the end ticks' labels
+    return lo - pad, hi + pad
 
 
 def value_label(name: str, value: float | str) -> str:
@@ -96,10 +111,11 @@ class LivePlots(QWidget):
         )
         self.sweep_plot = new_plot("mean step of each point", "point", "mean step (µrad)")
         self.sweep_legend = self.sweep_plot.addLegend(offset=(5, 5), labelTextSize="8pt")
+        self.sweep_legend.setBrush(pg.mkBrush(255, 255, 255, 200))
         for plot in (self.drive_plot, self.rotor_plot):
-            plot.getPlotItem().setAutoVisible(y=True)
-        self.drive_curve = fast_curve(self.drive_plot, PALETTE[0], all_finite=True)
-        self.rotor_curve = fast_curve(self.rotor_plot, PALETTE[3])
+            plot.getPlotItem().getViewBox().disableAutoRange()  # the frame sets the ranges
+        self.drive_curve = envelope_curve(self.drive_plot, PALETTE[0])
+        self.rotor_curve = envelope_curve(self.rotor_plot, PALETTE[3])
 
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
@@ -127,6 +143,9 @@ class LivePlots(QWidget):
         self._sweep_curves: dict[str, pg.PlotDataItem] = {}
         self._sweep_points: dict[str, list[tuple[float, float]]] = defaultdict(list)
         self._dirty = False
+        self._scrolling = False  # True while the frame itself moves the view
+        self._dirty_steps: set[int] = set()
+        self._steps_drawn_s = 0.0
 
         self.timer = QTimer(self)
         self.timer.setInterval(FRAME_INTERVAL_MS)
@@ -135,8 +154,10 @@ class LivePlots(QWidget):
         self.clear_button.clicked.connect(self.clear)
         self.follow.toggled.connect(self._follow_toggled)
         self.window_choice.currentIndexChanged.connect(lambda: self._follow_toggled(True))
-        self.drive_plot.getPlotItem().getViewBox().sigRangeChangedManually.connect(self._manual)
-        self.rotor_plot.getPlotItem().getViewBox().sigRangeChangedManually.connect(self._manual)
+        for plot in (self.drive_plot, self.rotor_plot):
+            view = plot.getPlotItem().getViewBox()
+            view.sigRangeChangedManually.connect(self._manual)
+            view.sigXRangeChanged.connect(self._range_changed)
 
     # --- a run starts, data come in -----------------------------------------------------
 
@@ -158,6 +179,8 @@ class LivePlots(QWidget):
         self._pending.append(batch)
 
     def point_finished(self, result: PointResult, number: int) -> None:
+        self.refresh()
+        self.draw_steps()  # every cycle of the point shown when its mean is
         swept = result.plan.point.swept
         x_value = swept.get(self._sweep_x, number) if self._sweep_x else number
         x = float(x_value) if isinstance(x_value, int | float) else float(number)
@@ -198,24 +221,62 @@ class LivePlots(QWidget):
                 xs.append(self._cycles_seen)
                 ys.append(cycle.step_rad * 1e6)
                 self._step_curve(point)
+                self._dirty_steps.add(point)
         self._dirty = True
 
     def _draw(self) -> None:
-        self.drive_curve.setData(*self.drive_trace.view())
-        self.rotor_curve.setData(*self.rotor_trace.view())
-        for point, curve in self._step_curves.items():
-            curve.setData(*self._steps[point])
-        if self.follow.isChecked():
-            self._scroll()
+        """The time plots: following, the frame sets x and y itself, once, before drawing
+        (a y auto-range would run during the paint and ask for a second paint)."""
+        span = self._follow_range() if self.follow.isChecked() else None
+        self._scrolling = True
+        try:
+            # x is set on the drive plot only; the rotor plot follows through the x link.
+            for plot, curve, trace in (
+                (self.drive_plot, self.drive_curve, self.drive_trace),
+                (self.rotor_plot, self.rotor_curve, self.rotor_trace),
+            ):
+                view = plot.getPlotItem().getViewBox()
+                if span is not None and plot is self.drive_plot:
+                    view.setXRange(*span, padding=0)
+                x0, x1 = view.viewRange()[0]
+                xs, ys = envelope(*trace.view(), x0, x1, int(view.width()) or 1000)
+                curve.setData(xs, ys)
+                if span is not None:
+                    view.setYRange(*_y_range(ys[2:-2]), padding=0)
+            for plot in (self.drive_plot, self.rotor_plot):
+                # pyqtgraph would apply the new range while painting, and the items it
+                # touches then would ask for a second paint: apply it now.
+                plot.getPlotItem().getViewBox().updateMatrix()
+        finally:
+            self._scrolling = False
+        now_s = time.monotonic()
+        if self._dirty_steps and now_s - self._steps_drawn_s >= STEPS_INTERVAL_S:
+            self._steps_drawn_s = now_s
+            self.draw_steps()
 
-    def _scroll(self) -> None:
+    def draw_steps(self) -> None:
+        for point in self._dirty_steps:
+            xs, ys = self._steps[point]
+            curve = self._step_curves[point]
+            if len(xs) > MAX_STEP_SYMBOLS:  # thousands of symbols cost more than they tell
+                curve.setSymbol(None)
+            curve.setData(xs, ys)
+        self._dirty_steps.clear()
+
+    def _follow_range(self) -> tuple[float, float] | None:
+        """The newest `window` of data: up to the last sensor sample (the drive is queued
+        ahead of it)."""
         newest = self.rotor_trace.last_x
         if newest is None:
             newest = self.drive_trace.last_x
         if newest is None:
-            return
+            return None
         window_s = float(self.window_choice.currentData())
-        self.drive_plot.setXRange(max(0.0, newest - window_s), newest, padding=0)
+        return max(0.0, newest - window_s), max(newest, 1e-6)
+
+    def _range_changed(self, *_: object) -> None:
+        if not self._scrolling:
+            self._dirty = True  # zoomed or panned: redraw the envelope for the new range
 
     def _step_curve(self, point: int) -> None:
         if point not in self._step_curves:
@@ -249,7 +310,7 @@ class LivePlots(QWidget):
     def _follow_toggled(self, on: bool) -> None:
         if on:
             self.follow.setChecked(True)
-            self._scroll()
+            self._dirty = True  # the next frame scrolls to the newest data
 
     def clear(self) -> None:
         self._pending.clear()
@@ -262,6 +323,7 @@ class LivePlots(QWidget):
         self.sweep_legend.clear()
         self._step_curves.clear()
         self._steps.clear()
+        self._dirty_steps.clear()
         self._sweep_curves.clear()
         self._sweep_points.clear()
         self._cycles_seen = 0

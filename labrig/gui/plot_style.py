@@ -82,6 +82,20 @@ def fast_curve(
     curve.setDownsampling(auto=True, method="peak")
     curve.setClipToView(True)
     curve.setSkipFiniteCheck(all_finite)
+    curve.setDynamicRangeLimit(None)  # its check scans every point of every frame
+    curve.curve.setSegmentedLineMode("on")  # see envelope_curve
+    return curve
+
+
+def envelope_curve(plot: pg.PlotWidget, colour: str) -> pg.PlotDataItem:
+    """A curve for data already reduced to (max, min) pairs per pixel column.
+
+    Drawn as separate line segments: Qt's 1-px path rendering leaves holes in such
+    back-and-forth paths (flat stretches of a noisy trace vanished in screenshots).
+    """
+    curve = plot.plot(pen=pg.mkPen(colour, width=1), connect="finite")
+    curve.setDynamicRangeLimit(None)
+    curve.curve.setSegmentedLineMode("on")
     return curve
 
 

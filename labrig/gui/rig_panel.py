@@ -15,6 +15,7 @@ from PySide6.QtWidgets import (
     QLabel,
     QLineEdit,
     QPushButton,
+    QSizePolicy,
     QVBoxLayout,
     QWidget,
 )
@@ -53,10 +54,13 @@ class RigPanel(QWidget):
             "Connect to every device of the rig and bring the drive to 0 V at the safe slew"
         )
 
+        # Fixed size, one line: its text changes several times a second during a run, and a
+        # label whose size follows its text would re-lay out the whole window each time.
         self.output_label = QLabel()
         self.output_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        self.output_label.setMinimumHeight(34)
-        self.output_label.setWordWrap(True)
+        self.output_label.setFixedHeight(36)
+        self.output_label.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
+        self.output_state: Output | None = None
 
         # One row per device: its name, then identity above "state · fault".
         self.devices = QGridLayout()
@@ -127,9 +131,13 @@ class RigPanel(QWidget):
 
     def show_output(self, state: Output, detail: str) -> None:
         text, colour = state.value
+        if state is not self.output_state:  # a style sheet change re-polishes: only on change
+            self.output_label.setStyleSheet(
+                f"QLabel {{ background: {colour}; color: white; font-size: 13pt; "
+                "border-radius: 4px; padding: 3px; }"
+            )
         self.output_state = state
-        self.output_label.setText(f"<b>{text}</b>" + (f" — {detail}" if detail else ""))
-        self.output_label.setStyleSheet(
-            f"QLabel {{ background: {colour}; color: white; font-size: 13pt; "
-            "border-radius: 4px; padding: 3px; }"
-        )
+        shown = f"<b>{text}</b>" + (f" — {detail}" if detail else "")
+        if shown != self.output_label.text():
+            self.output_label.setText(shown)
+            self.output_label.setToolTip(f"{text} — {detail}" if detail else text)

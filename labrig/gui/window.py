@@ -8,6 +8,7 @@ The window owns the `RigSession`, checks the edited sequence with the rig's own 
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 import time
@@ -44,6 +45,7 @@ from labrig.gui.waveform_editor import WaveformEditor
 from labrig.sequence import Sequence, load_sequence
 
 RECHECK_DELAY_MS = 150  # typing pauses this long before the preflight runs again
+INDICATOR_INTERVAL_S = 0.2  # output level and progress text: 5 updates/s are plenty
 DEFAULT_SIZE = (1280, 800)
 
 
@@ -79,6 +81,7 @@ class MainWindow(QMainWindow):
         self.opened: tuple[Path, Draft] | None = None  # the sequence file and its draft
         self._close_after_run = False
         self._closed = False
+        self._indicators_s = 0.0
         self._prompt: OperatorPrompt | None = None
         self._last_status = ""
         self._progress = _Progress()
@@ -388,8 +391,8 @@ class MainWindow(QMainWindow):
             self.session.config_path.resolve() if self.session.config_path else None
         ):
             self.log(
-                f"note: the sequence names the rig {names_rig}; runs use the rig loaded here "
-                f"({self.session.name})"
+                f"note: the sequence names the rig {os.path.normpath(names_rig)}; runs use "
+                f"the rig loaded here, {self.session.name} (Open… in the rig panel to change)"
             )
         self._show_file()
         return True
@@ -465,7 +468,6 @@ class MainWindow(QMainWindow):
         self.settings.set_path("recording/last", path)
         self.log(f"run started: {worker.total} points, recording to {path}")
         self.rig_panel.show_output(Output.DRIVING, "starting")
-        self.session.pace_from_now()
         worker.start()
         self._show_controls()
         self._show_rig()
@@ -477,11 +479,13 @@ class MainWindow(QMainWindow):
             self._progress.pause()
             self.log("pausing at the end of this cycle")
             self._show_controls()
+            self._show_progress()
 
     def resume(self) -> None:
         if self.worker is not None:
             self.worker.control.resume()
             self._progress.resume()
+            self._show_progress()
             self.log("resumed")
             self.rig_panel.show_output(Output.DRIVING, "resumed")
             self._show_controls()
@@ -496,6 +500,10 @@ class MainWindow(QMainWindow):
     def _batch(self, batch: LiveBatch) -> None:
         self.live.add_batch(batch)
         self._progress.cycles_done += len(batch.cycles)
+        now_s = time.monotonic()
+        if now_s - self._indicators_s < INDICATOR_INTERVAL_S:
+            return  # the plots take every batch; the text indicators a few times a second
+        self._indicators_s = now_s
         if batch.drive and self.worker is not None and not self.worker.control.paused:
             level_v = float(batch.drive[-1].daq_v[-1]) * self._gain()
             p = self._progress

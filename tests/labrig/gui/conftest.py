@@ -6,10 +6,6 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-
-pytest.importorskip("PySide6")
-pytest.importorskip("pytestqt")
-
 from pytestqt.qtbot import QtBot
 
 from labrig.gui.settings import GuiSettings
@@ -44,7 +40,9 @@ def make_window(
         window = MainWindow(
             GuiSettings.in_file(settings_path), realtime=False, output_dir=tmp_path / "out"
         )
-        qtbot.addWidget(window)
+        # Not qtbot.addWidget: pytest-qt would close it before this fixture's teardown
+        # stops a run a failed test left going, and closing mid-run asks in a dialog.
+        window.confirm_close_during_run = lambda: True  # type: ignore[method-assign]
         if load:
             window.load_rig(rig, connect=connect)
         window.show()

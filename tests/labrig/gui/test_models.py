@@ -11,6 +11,7 @@ import pytest
 from drivers.errors import ConfigError
 from labrig.config import load_rig
 from labrig.gui import drive_check
+from labrig.gui.decimate import envelope
 from labrig.gui.rig_session import RigSession
 from labrig.gui.rolling import RollingTrace
 from labrig.gui.sequence_draft import (
@@ -40,6 +41,25 @@ def test_rolling_trace_keeps_the_newest_points_in_order() -> None:
     assert trace.last_x == 107
     trace.clear()
     assert len(trace) == 0 and trace.last_x is None
+
+
+def test_the_envelope_keeps_every_peak_of_the_visible_part() -> None:
+    x = np.arange(1_000_000) * 1e-6
+    y = np.sin(2 * np.pi * 500 * x)
+    y[123_456] = 5.0  # one spike: one sample in 10^6 must still show
+    y[700_000:700_010] = np.nan  # a gap in the middle of a bin is skipped
+    xs, ys = envelope(x, y, 0.1, 0.9, 500)
+    inner_x, inner_y = xs[2:-2], ys[2:-2]
+    assert inner_y.size <= 2 * 500 + 2 * 1600  # 500 (max, min) pairs and a short tail
+    assert np.nanmax(inner_y) == 5.0 and np.nanmin(inner_y) == pytest.approx(-1.0, abs=1e-3)
+    half_bin = 0.8 / 500 / 2  # each (max, min) pair sits at its bin's centre
+    assert inner_x[0] <= 0.1 + half_bin and inner_x[-1] >= 0.9 - half_bin
+    assert np.all(np.diff(inner_x) >= 0)
+    assert (xs[0], xs[-1]) == (0.0, x[-1]) and np.isnan(xs[1]) and np.isnan(xs[-2])
+    _, few_y = envelope(x[:50], y[:50], 0.0, 1.0, 500)  # fewer points than columns
+    assert np.array_equal(few_y[2:-2], y[:50])
+    empty = envelope(np.zeros(0), np.zeros(0), 0.0, 1.0, 10)
+    assert empty[0].size == 0
 
 
 def test_sweep_axes_become_toml_lists_and_ranges() -> None:
@@ -119,7 +139,6 @@ def test_rig_session_connects_reports_and_disconnects() -> None:
     assert [d.role for d in devices] == ["DAQ", "amplifier", "sensor"]
     assert "PCI-6733" in devices[0].identity and "gain 20 V/V" in devices[1].state
     assert session.limits is not None and session.limits.max_rate_hz == 1e6
-    session.pace_from_now()
     session.disconnect()
     assert not session.connected
 

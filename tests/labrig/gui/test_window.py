@@ -97,6 +97,25 @@ def test_a_waveform_set_in_the_widgets_runs_records_and_plots(
     assert window.sequence_panel.run_button.isEnabled()
 
 
+def test_zooming_stops_following_and_follow_comes_back(qtbot: QtBot, window: MainWindow) -> None:
+    set_single_run(qtbot, window, 50)
+    with qtbot.waitSignal(window.run_done, timeout=RUN_TIMEOUT_MS):
+        click(qtbot, window.sequence_panel.run_button)
+    live = window.live
+    view = live.drive_plot.getPlotItem().getViewBox()
+    x_end = live.rotor_trace.last_x
+    assert x_end is not None and view.viewRange()[0][1] == pytest.approx(x_end)
+    view.sigRangeChangedManually.emit([True, True])  # what a mouse zoom emits
+    view.setXRange(0.0200, 0.0203, padding=0)
+    assert not live.follow.isChecked()
+    live.refresh()  # the envelope is redrawn for the zoomed range: 300 samples, all of them
+    xs, _ = live.drive_curve.getData()
+    assert xs[2:-2].size == 300 + 2  # and one either side, so the line reaches the edges
+    live.follow.setChecked(True)
+    live.refresh()
+    assert view.viewRange()[0][1] == pytest.approx(x_end)
+
+
 def test_a_sweep_grows_the_sweep_plot(qtbot: QtBot, window: MainWindow) -> None:
     panel = window.sequence_panel
     choose(qtbot, panel.sweep)  # adds "n: 4, 10, 16"
@@ -303,7 +322,14 @@ def test_the_browser_reads_a_file_while_it_is_recorded(qtbot: QtBot, window: Mai
     assert "being recorded" in window.browser.file_label.text()
     item = window.browser.runs.topLevelItem(0)
     assert item is not None and item.text(2) == "incomplete"
-    assert window.browser.rotor_curve.getOriginalDataset()[1].size > 0
+
+    def rotor_samples() -> int:  # the writer flushes every 0.5 s; Reload reads again
+        window.browser.reload_button.click()
+        samples = window.browser.rotor_curve.getOriginalDataset()[1]
+        return 0 if samples is None else int(samples.size)
+
+    qtbot.waitUntil(lambda: rotor_samples() > 0, timeout=10_000)
+    assert window.running  # read while it is being recorded
     with qtbot.waitSignal(window.run_done, timeout=RUN_TIMEOUT_MS):
         click(qtbot, window.sequence_panel.abort_button)
     item = window.browser.runs.topLevelItem(0)  # reopened once the writer closed it
