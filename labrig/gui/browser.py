@@ -59,10 +59,15 @@ class Browser(QWidget):
         self.runs = QTreeWidget()
         self.runs.setHeaderLabels(["run", "parameters", "end state", "mean step (µrad)"])
         self.runs.setRootIsDecorated(False)
-        self.runs.setColumnWidth(0, 40)
-        self.runs.setColumnWidth(1, 120)
+        self.runs.setColumnWidth(0, 45)
+        self.runs.setColumnWidth(1, 230)
+        self.runs.setColumnWidth(2, 90)
 
-        self.drive_plot = new_plot("drive at the SPA", "time in the run (s)", "voltage (V)")
+        self.daq_axis = ScaledAxis("right", 1.0 / 20.0)
+        self.daq_axis.setLabel("at the DAQ (V)")
+        self.drive_plot = new_plot(
+            "drive", "time in the run (s)", "at the SPA (V)", right=self.daq_axis
+        )
         self.angle_axis = ScaledAxis("right", 1e-3 / 3e-3)
         self.angle_axis.setLabel("rotor angle (mrad)")
         self.rotor_plot = new_plot(
@@ -76,15 +81,12 @@ class Browser(QWidget):
             pen=PALETTE[2], symbol="o", symbolSize=5, symbolBrush=PALETTE[2], symbolPen=None
         )
 
-        plots = QWidget()
-        plots_layout = QVBoxLayout(plots)
-        plots_layout.setContentsMargins(0, 0, 0, 0)
-        for plot in (self.drive_plot, self.rotor_plot, self.step_plot):
-            plots_layout.addWidget(plot)
-        split = QSplitter(Qt.Orientation.Horizontal)
+        # The run list above the plots: the time plots want the whole width.
+        split = QSplitter(Qt.Orientation.Vertical)
         split.addWidget(self.runs)
-        split.addWidget(plots)
-        split.setStretchFactor(1, 3)
+        for plot in (self.drive_plot, self.rotor_plot, self.step_plot):
+            split.addWidget(plot)
+        split.setSizes([150, 200, 200, 150])
         top = QHBoxLayout()
         top.addWidget(self.open_button)
         top.addWidget(self.reload_button)
@@ -163,6 +165,7 @@ class Browser(QWidget):
     def plot_run(self, run: Run) -> None:
         drive = run.drive
         if drive is not None and drive.channels:
+            self.daq_axis.set_factor(1.0 / drive.gain_v_per_v)
             self.drive_curve.setData(drive.time_s(), drive.spa_v(drive.channels[0]))
         stream = run.streams.get(STREAM)
         if stream is not None:
@@ -175,7 +178,7 @@ class Browser(QWidget):
         else:
             self.step_curve.setData([], [])
         self.drive_plot.getPlotItem().setTitle(
-            f"run {run.number}: drive at the SPA ({run.end_state})", size="10pt"
+            f"run {run.number} ({run.end_state}): drive", size="10pt"
         )
         self.drive_plot.autoRange()
         self.rotor_plot.getPlotItem().getViewBox().enableAutoRange(y=True)

@@ -97,3 +97,26 @@ def refusals(config: RigConfig, sequence: Sequence, limits: OutputLimits | None)
             if not check.ok:
                 found.append(Refusal(number, describe_swept(point), check))
     return found
+
+
+def summarise(refusals: list[Refusal]) -> list[str]:
+    """One line per violated limit, however many points violate it: the worst value, how
+    many points, the first of them, and what to change."""
+    groups: dict[tuple[str, bool], list[Refusal]] = {}
+    for r in refusals:
+        groups.setdefault((r.check.name, r.check.is_max), []).append(r)
+    lines = []
+    for (name, is_max), group in groups.items():
+        if len(group) == 1:
+            lines.append(str(group[0]))
+            continue
+        worst = (max if is_max else min)(group, key=lambda r: r.check.value).check
+        first = group[0]
+        unit = f" {worst.unit}" if worst.unit else ""
+        bound = "above the limit of" if is_max else "below the minimum of"
+        where = f"point {first.point}" + (f" ({first.swept})" if first.swept else "")
+        lines.append(
+            f"{name}: {len(group)} points {bound} {worst.limit:.4g}{unit} (worst "
+            f"{worst.value:.4g}{unit}; first: {where}); change {worst.advice}"
+        )
+    return lines

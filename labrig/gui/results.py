@@ -23,13 +23,19 @@ from labrig.engine import PointResult
 COLUMNS = (
     "point",
     "parameters",
-    "mean step (µrad)",
+    "step (µrad)",
     "± (µrad)",
     "velocity (mrad/s)",
     "mode",
     "cycles",
     "status",
 )
+TOOLTIPS = {
+    "step (µrad)": "mean step of the point's cycles",
+    "± (µrad)": "standard deviation of the steps",
+    "velocity (mrad/s)": "mean step × drive frequency",
+    "mode": "the most frequent motion mode of its cycles",
+}
 
 
 class ResultsPanel(QWidget):
@@ -49,7 +55,13 @@ class ResultsPanel(QWidget):
         self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
         header = self.table.horizontalHeader()
         header.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
-        header.setSectionResizeMode(1, QHeaderView.ResizeMode.Stretch)
+        header.setStretchLastSection(True)
+        self.table.setWordWrap(False)
+        self.table.verticalHeader().setDefaultSectionSize(22)
+        for c, name in enumerate(COLUMNS):
+            item = self.table.horizontalHeaderItem(c)
+            if item is not None and name in TOOLTIPS:
+                item.setToolTip(TOOLTIPS[name])
         top = QHBoxLayout()
         top.addWidget(self.file_label, 1)
         top.addWidget(self.browse_button)

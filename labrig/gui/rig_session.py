@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,17 +85,6 @@ class RigSession:
     @property
     def limits(self) -> OutputLimits | None:
         return self.rig.output.limits if self.rig is not None else None
-
-    def pace_from_now(self) -> None:
-        """Restart a simulated bench's wall-clock pacing at the present moment.
-
-        SimBench paces virtual time against the wall clock from when it was built, so a
-        bench left idle for a minute would run the next minute of drive unpaced. Until
-        SimBench re-anchors itself when an output starts, the GUI does it before each run.
-        """
-        bench = self.rig.bench if self.rig is not None else None
-        if bench is not None and getattr(bench, "realtime", False):
-            bench._wall_start_s = time.monotonic() - bench.time_s  # type: ignore[attr-defined]
 
     def devices(self, *, running: bool) -> list[DeviceStatus]:
         """Identity, state and fault of each device; while a run streams only what the run's

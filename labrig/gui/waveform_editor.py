@@ -12,23 +12,25 @@ import html
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Signal
+from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (
     QComboBox,
+    QFrame,
     QGridLayout,
     QHBoxLayout,
     QLabel,
+    QScrollArea,
     QVBoxLayout,
     QWidget,
 )
 
-from labrig.gui.drive_check import DrivePreview, Refusal
+from labrig.gui.drive_check import DrivePreview, Refusal, summarise
 from labrig.gui.fields import Bounds, NumberField
 from labrig.gui.plot_style import PALETTE, ScaledAxis, new_plot
 from labrig.sequence import DriveSpec
 
 OK_COLOUR, BAD_COLOUR = "#2ca02c", "#d62728"
-MAX_REFUSALS_SHOWN = 4
+MAX_REFUSALS_SHOWN = 6
 
 
 class WaveformEditor(QWidget):
@@ -87,28 +89,44 @@ class WaveformEditor(QWidget):
         self.preview_choice = QComboBox()
         self.preview_choice.addItem("the drive as edited")
         self.preview_choice.setToolTip("Which sequence point the preview shows")
-        choice_row = QHBoxLayout()
+        self.preview_row = QWidget()  # shown for sweeps only: a single run has one drive
+        choice_row = QHBoxLayout(self.preview_row)
+        choice_row.setContentsMargins(0, 0, 0, 0)
         choice_row.addWidget(QLabel("Preview"))
         choice_row.addWidget(self.preview_choice, 1)
 
         self.daq_axis = ScaledAxis("right", 1.0 / 20.0)
         self.daq_axis.setLabel("at the DAQ (V)")
+        # The key is in the title: a legend would hide half of a plot this small.
+        key = (
+            f"<span style='color:{PALETTE[0]}'>asked</span> and "
+            f"<span style='color:{PALETTE[1]}'>amplifier output (dashed)</span>"
+        )
         self.voltage_plot = new_plot(
-            "one period", "time in the period (ms)", "at the SPA (V)", right=self.daq_axis
+            key, "time in the period (ms)", "at the SPA (V)", right=self.daq_axis
         )
-        self.voltage_plot.addLegend(offset=(5, 5), labelTextSize="8pt")  # top left: flat there
-        self.asked_curve = self.voltage_plot.plot(pen=pg.mkPen(PALETTE[0], width=2), name="asked")
+        self.asked_curve = self.voltage_plot.plot(pen=pg.mkPen(PALETTE[0], width=2))
         self.output_curve = self.voltage_plot.plot(
-            pen=pg.mkPen(PALETTE[1], width=1.5, style=pg.QtCore.Qt.PenStyle.DashLine),
-            name="amplifier output (predicted)",
+            pen=pg.mkPen(PALETTE[1], width=1.5, style=pg.QtCore.Qt.PenStyle.DashLine)
         )
+        self.limit_axis = ScaledAxis("right", 100 / 200.0)  # also lines x up with the plot above
+        self.limit_axis.setLabel("of the limit (%)")
         self.current_plot = new_plot(
-            "current into the SPAs", "time in the period (ms)", "current (mA)"
+            "current into the SPAs",
+            "time in the period (ms)",
+            "current (mA)",
+            right=self.limit_axis,
         )
         self.current_curve = self.current_plot.plot(pen=pg.mkPen(PALETTE[2], width=1.5))
+        limit_pen = pg.mkPen(BAD_COLOUR, style=pg.QtCore.Qt.PenStyle.DashLine)
         self.limit_lines = [
-            pg.InfiniteLine(angle=0, pen=pg.mkPen(BAD_COLOUR, style=pg.QtCore.Qt.PenStyle.DashLine))
-            for _ in range(2)
+            pg.InfiniteLine(  # labelled once, just under the upper line
+                angle=0,
+                pen=limit_pen,
+                label="limit ±{value:.0f} mA",
+                labelOpts={"position": 0.8, "color": BAD_COLOUR, "anchors": [(0.5, 0), (0.5, 0)]},
+            ),
+            pg.InfiniteLine(angle=0, pen=limit_pen),
         ]
         for line in self.limit_lines:
             self.current_plot.addItem(line)
@@ -116,20 +134,28 @@ class WaveformEditor(QWidget):
 
         self.figures = QLabel()
         self.figures.setWordWrap(True)
+        self.figures.setStyleSheet("font-size: 8pt")
         self.verdict = QLabel()
         self.verdict.setWordWrap(True)
-        self.verdict.setMinimumHeight(40)
+        self.verdict.setAlignment(Qt.AlignmentFlag.AlignTop | Qt.AlignmentFlag.AlignLeft)
+        # However long the verdict, the preview keeps its size: the verdict scrolls.
+        verdict_area = QScrollArea()
+        verdict_area.setWidget(self.verdict)
+        verdict_area.setWidgetResizable(True)
+        verdict_area.setFrameShape(QFrame.Shape.NoFrame)
+        verdict_area.setFixedHeight(70)
 
         layout = QVBoxLayout(self)
         layout.setContentsMargins(4, 4, 4, 4)
         layout.setSpacing(4)
         layout.addLayout(grid)
-        layout.addLayout(choice_row)
+        layout.addWidget(self.preview_row)
+        self.preview_row.setVisible(False)
         layout.addWidget(self.voltage_plot, 3)
         layout.addWidget(self.current_plot, 2)
         self.current_plot.setMinimumHeight(120)
         layout.addWidget(self.figures)
-        layout.addWidget(self.verdict)
+        layout.addWidget(verdict_area)
 
         self._linking = False
         self.waveform.currentIndexChanged.connect(self._waveform_changed)
@@ -226,6 +252,7 @@ class WaveformEditor(QWidget):
     def set_preview_points(self, labels: list[str]) -> None:
         """Sweep points the preview can show (labels "n=4", ...); keeps the choice if it can."""
         current = self.preview_choice.currentIndex()
+        self.preview_row.setVisible(bool(labels))
         wanted = ["the drive as edited"] + [f"point {i}: {t}" for i, t in enumerate(labels, 1)]
         if [self.preview_choice.itemText(i) for i in range(self.preview_choice.count())] == wanted:
             return
@@ -250,8 +277,15 @@ class WaveformEditor(QWidget):
         self.current_curve.setData(t_ms, preview.current_a * 1e3)
         for line, sign in zip(self.limit_lines, (1, -1), strict=True):
             line.setValue(sign * peak_limit_a * 1e3)
+        self.limit_axis.set_factor(100 / (peak_limit_a * 1e3))
+        # A plot this short gets one automatic tick; the limits are the ticks that matter.
+        limit_ma = peak_limit_a * 1e3
+        self.current_plot.getPlotItem().getAxis("left").setTicks(
+            [[(-limit_ma, f"{-limit_ma:.0f}"), (0.0, "0"), (limit_ma, f"{limit_ma:.0f}")]]
+        )
+        self.limit_axis.setTicks([[(-limit_ma, "−100"), (0.0, "0"), (limit_ma, "100")]])
         # Limits always in view; a current over them stretches the view to show by how much.
-        top_ma = 1e3 * max(1.25 * peak_limit_a, 1.1 * float(np.max(np.abs(preview.current_a))))
+        top_ma = 1e3 * max(1.5 * peak_limit_a, 1.1 * float(np.max(np.abs(preview.current_a))))
         self.current_plot.setYRange(-top_ma, top_ma, padding=0)
         p = preview.prediction
         limited = (
@@ -279,9 +313,10 @@ class WaveformEditor(QWidget):
             bad_points = len({r.point for r in refusals})
             head = f"✗ Preflight refuses {bad_points} of {points} point{'s' * (points > 1)}"
             body = line(BAD_COLOUR, head)
-            body += "".join(f"<br>• {html.escape(str(r))}" for r in refusals[:MAX_REFUSALS_SHOWN])
-            if len(refusals) > MAX_REFUSALS_SHOWN:
-                body += f"<br>… and {len(refusals) - MAX_REFUSALS_SHOWN} more"
+            lines = summarise(refusals)
+            body += "".join(f"<br>• {html.escape(t)}" for t in lines[:MAX_REFUSALS_SHOWN])
+            if len(lines) > MAX_REFUSALS_SHOWN:
+                body += f"<br>… and {len(lines) - MAX_REFUSALS_SHOWN} more limits"
         else:
             every = f"all {points} points" if points > 1 else "the drive"
             body = line(OK_COLOUR, f"✓ Preflight passes: every limit holds for {every}")
