@@ -69,12 +69,11 @@ def _start_rig(window: MainWindow, options: GuiOptions) -> None:
         rig = last if last is not None and last.is_file() else None
     window.load_rig(rig, connect=False)
     config = window.session.config
-    if (
-        config is not None
-        and {config.daq.backend, config.amplifier.backend} == {"sim"}
-        and (config.sensor.backend == "sim")
-    ):
-        window.connect_rig()  # a simulated bench connects at once; a real one on request
+    if config is None:
+        return
+    backends = {config.daq.backend, config.amplifier.backend, config.sensor.backend}
+    if backends == {"sim"} or options.autorun:
+        window.connect_rig()  # a simulated bench at once; a real one on request, or to autorun
 
 
 def run_gui(options: GuiOptions) -> int:

@@ -23,6 +23,7 @@ from PySide6.QtWidgets import (
 from labrig.gui.rig_session import DeviceStatus
 
 ROLES = ("DAQ", "amplifier", "sensor")
+DETAIL_INLINE_CHARS = 32  # longer reasons are set smaller, wrapping under the state
 
 
 class Output(enum.Enum):
@@ -58,7 +59,8 @@ class RigPanel(QWidget):
         # label whose size follows its text would re-lay out the whole window each time.
         self.output_label = QLabel()
         self.output_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        self.output_label.setFixedHeight(36)
+        self.output_label.setFixedHeight(40)
+        self.output_label.setWordWrap(True)  # a long reason goes on a second, smaller line
         self.output_label.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
         self.output_state: Output | None = None
 
@@ -137,7 +139,14 @@ class RigPanel(QWidget):
                 "border-radius: 4px; padding: 3px; }"
             )
         self.output_state = state
-        shown = f"<b>{text}</b>" + (f" — {detail}" if detail else "")
+        small = "<span style='font-size:9pt'>{}</span>"
+        shown = f"<b>{text}</b>" + (
+            small.format(" — " + html.escape(detail))
+            if len(detail) > DETAIL_INLINE_CHARS
+            else f" — {html.escape(detail)}"
+            if detail
+            else ""
+        )
         if shown != self.output_label.text():
             self.output_label.setText(shown)
             self.output_label.setToolTip(f"{text} — {detail}" if detail else text)

@@ -29,7 +29,7 @@ from labrig.gui.fields import Bounds, NumberField
 from labrig.gui.plot_style import PALETTE, ScaledAxis, new_plot
 from labrig.sequence import DriveSpec
 
-OK_COLOUR, BAD_COLOUR = "#2ca02c", "#d62728"
+OK_COLOUR, BAD_COLOUR, WAIT_COLOUR = "#2ca02c", "#d62728", "#e08000"
 MAX_REFUSALS_SHOWN = 6
 
 
@@ -301,14 +301,26 @@ class WaveformEditor(QWidget):
         )
 
     def show_verdict(
-        self, *, errors: list[str], refusals: list[Refusal], points: int, provisional: bool
+        self,
+        *,
+        errors: list[str],
+        refusals: list[Refusal],
+        points: int,
+        not_ready: str = "",
+        checked: bool = True,
     ) -> None:
+        """Input errors first, then the preflight's refusals, then whether the rig is ready.
+        Without a connected rig the DAQ's own rate and resolution are not checked yet;
+        without a rig (``checked`` False) nothing is."""
+
         def line(colour: str, text: str) -> str:
             return f"<span style='color:{colour}'><b>{text}</b></span>"
 
         if errors:
             body = line(BAD_COLOUR, "✗ Cannot run: fix the input")
             body += "".join(f"<br>• {html.escape(e)}" for e in errors[:MAX_REFUSALS_SHOWN])
+        elif not checked:
+            body = line(WAIT_COLOUR, f"Not ready: {html.escape(not_ready)}")
         elif refusals:
             bad_points = len({r.point for r in refusals})
             head = f"✗ Preflight refuses {bad_points} of {points} point{'s' * (points > 1)}"
@@ -320,7 +332,10 @@ class WaveformEditor(QWidget):
         else:
             every = f"all {points} points" if points > 1 else "the drive"
             body = line(OK_COLOUR, f"✓ Preflight passes: every limit holds for {every}")
-            if provisional:
-                body += "<br>Connect the rig to check the DAQ's own rate and resolution."
+            if not_ready:
+                body += (
+                    f"<br>{line(WAIT_COLOUR, 'Not ready: ' + html.escape(not_ready))}"
+                    "<br>The DAQ's own rate and resolution are checked once it is connected."
+                )
         self.verdict.setText(body)
         self.verdict.setToolTip("")

@@ -78,9 +78,11 @@ class MainWindow(QMainWindow):
         self.worker: RunWorker | None = None
         self.sequence: Sequence | None = None  # the edited sequence, when it is valid
         self.can_run = False
+        self.why_not = ""  # the first reason Run is disabled, for the log
         self.opened: tuple[Path, Draft] | None = None  # the sequence file and its draft
         self._close_after_run = False
         self._closed = False
+        self._connect_error = ""  # why the last connect failed, shown until the next try
         self._indicators_s = 0.0
         self._prompt: OperatorPrompt | None = None
         self._last_status = ""
@@ -186,20 +188,21 @@ class MainWindow(QMainWindow):
         if connect:
             self.connect_rig()
         self._show_rig()
-        self._edited()
+        self.recheck()  # a discrete action: the verdict at once, not after the typing delay
         return True
 
     def connect_rig(self) -> bool:
         try:
             self.session.connect()
         except LabrigError as exc:
-            self.log(f"connect failed: {_one_line(exc)}")
-            self.rig_panel.show_output(Output.FAULT, _one_line(exc))
+            self._connect_error = f"connect failed: {_one_line(exc)}"
+            self.log(self._connect_error)
             self._show_rig()
             return False
+        self._connect_error = ""
         self.log("connected: " + "; ".join(d.identity for d in self.session.devices(running=False)))
         self._show_rig()
-        self._edited()
+        self.recheck()
         return True
 
     def _connect_clicked(self, connect: bool) -> None:
@@ -223,7 +226,7 @@ class MainWindow(QMainWindow):
 
     def _show_idle_output(self) -> None:
         if not self.session.connected:
-            self.rig_panel.show_output(Output.DISCONNECTED, "")
+            self.rig_panel.show_output(Output.DISCONNECTED, self._connect_error)
             return
         if self.rig_panel.output_state is Output.FAULT:
             return  # stays until the next run or a reconnect
@@ -318,8 +321,11 @@ class MainWindow(QMainWindow):
                 self.sequence = self._compile()
             except LabrigError as exc:
                 errors.append(_one_line(exc))
+        not_ready = ""
         if config is None:
-            errors.append("no rig loaded: open a rig config or click Simulated bench")
+            not_ready = "no rig loaded: open a rig config or click Simulated bench"
+        elif not self.session.connected:
+            not_ready = "the rig is not connected: click Connect"
         labels: list[str] = []
         if self.sequence is not None and config is not None:
             seq_points = self.sequence.points()
@@ -331,12 +337,17 @@ class MainWindow(QMainWindow):
                 errors.append(_one_line(exc))
         self.editor.set_preview_points(labels)
         self._show_preview(config, limits)
-        if not errors and not refusals and not self.session.connected:
-            errors.append("the rig is not connected: click Connect")
         self.editor.show_verdict(
-            errors=errors, refusals=refusals, points=points, provisional=limits is None
+            errors=errors,
+            refusals=refusals,
+            points=points,
+            not_ready=not_ready,
+            checked=config is not None,
         )
-        self.can_run = not errors and not refusals and self.sequence is not None
+        self.can_run = not errors and not refusals and not not_ready and self.sequence is not None
+        self.why_not = (
+            (errors or [str(r) for r in refusals] or [not_ready])[0] if not self.can_run else ""
+        )
         self.sequence_panel.points_label.setText(self._plan_text())
         self._show_controls()
 
@@ -447,7 +458,7 @@ class MainWindow(QMainWindow):
             return False
         self.recheck()
         if not self.can_run or self.sequence is None:
-            self.log("not started: " + self.editor.verdict.text().split("<br>")[-1])
+            self.log(f"not started: {self.why_not}")
             return False
         rig = self.session.rig
         assert rig is not None

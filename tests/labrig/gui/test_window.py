@@ -217,6 +217,18 @@ def test_not_connected_means_no_run(qtbot: QtBot, window: MainWindow) -> None:
     assert window.sequence_panel.run_button.isEnabled()
 
 
+def test_a_rig_that_cannot_connect_says_why(
+    qtbot: QtBot, make_window: Callable[..., MainWindow]
+) -> None:
+    window = make_window(SEQUENCES.parent / "bench-ni6733.toml")  # no NI-DAQmx here
+    assert not window.session.connected
+    assert window.rig_panel.output_state is Output.DISCONNECTED
+    assert "connect failed" in window.rig_panel.output_label.text()
+    assert "connect failed" in window.sequence_panel.log_view.toPlainText()
+    assert "Not ready: the rig is not connected" in plain(window.editor.verdict.text())
+    assert not window.sequence_panel.run_button.isEnabled()
+
+
 # --- operator prompts, closing -----------------------------------------------------------
 
 
