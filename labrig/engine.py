@@ -260,15 +260,19 @@ class Engine:
         sensor.start()
         out.start()
         sensor_time_s = 0.0
+        paused_reported = False
         while True:
             while written - out.samples_generated < ahead and not self.control.aborted:
                 if cycles_left and not self.control.paused:
+                    paused_reported = False
                     analysis.add_cycle(written / rate_hz)
                     write(cycle)
                     cycles_left -= 1
                 elif cycles_left:
                     write(np.full(ahead, cycle[-1]))  # a pause: hold where the period ended
-                    self._emit("status", "paused between cycles")
+                    if not paused_reported:
+                        self._emit("status", "paused between cycles")
+                        paused_reported = True
                     time.sleep(ahead / rate_hz)  # a paused bench idles at wall-clock pace
                 else:
                     if last_end_s is None:
@@ -297,6 +301,13 @@ class Engine:
     def _emit(self, hook: str, text: str) -> None:
         for listener in self.listeners:
             getattr(listener, hook)(text)
+
+
+def overall_status(results: Sequence[PointResult], planned: int) -> str:
+    """A sequence's verdict: the first run that did not complete says why; fewer runs than
+    planned, all complete, means it was aborted between runs."""
+    status = next((r.status for r in results if r.status != "complete"), "complete")
+    return "aborted" if status == "complete" and len(results) < planned else status
 
 
 def _one_line(exc: BaseException) -> str:

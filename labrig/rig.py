@@ -202,10 +202,10 @@ class Check:
 
     def __str__(self) -> str:
         bound = "<=" if self.is_max else ">="
-        return (
-            f"{self.name} {self.value:.4g} {self.unit} "
-            f"({'ok' if self.ok else 'not allowed'}: must be {bound} {self.limit:.4g})"
-        )
+        unit = f" {self.unit}" if self.unit else ""
+        verdict = "ok" if self.ok else "not allowed"
+        limit = f"{bound} {self.limit:.4g}{unit}"
+        return f"{self.name} {self.value:.4g}{unit} ({verdict}: must be {limit})"
 
 
 def preflight(

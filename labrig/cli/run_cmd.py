@@ -40,7 +40,7 @@ def register(sub: Any) -> None:
 def run_sequence(args: argparse.Namespace) -> int:
     from labrig.cli.progress import Progress
     from labrig.config import load_rig
-    from labrig.engine import Engine, RunControl
+    from labrig.engine import Engine, RunControl, overall_status
     from labrig.rig import build_rig
     from labrig.run_record import RecordingListener
     from labrig.sequence import load_sequence
@@ -75,9 +75,7 @@ def run_sequence(args: argparse.Namespace) -> int:
     finally:
         for problem in rig.close():
             print(f"labrig: warning: {problem}", file=sys.stderr)
-    status = next((r.status for r in results if r.status != "complete"), "complete")
-    if len(results) < len(engine.plans) and status == "complete":
-        status = "aborted"
+    status = overall_status(results, len(engine.plans))
     if args.json:
         print(json.dumps(as_json(out, status, results), indent=2))
     else:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from PySide6.QtCore import QObject, Signal
 
-from labrig.engine import Engine, PointResult, RunControl
+from labrig.engine import Engine, PointResult, RunControl, overall_status
 from labrig.gui.bridge import GuiListener, OperatorAsker, RunSignals
 from labrig.rig import Rig
 from labrig.run_record import RecordingListener
@@ -82,10 +82,5 @@ class RunWorker(QObject):
                 self.recording.close()
             except Exception as exc:
                 error = error or f"closing {self.path}: {' '.join(str(exc).split())}"
-        # The same verdict as `labrig run`: the first run that did not complete says why.
-        status = next((r.status for r in results if r.status != "complete"), "complete")
-        if error:
-            status = f"failed: {error}"
-        elif len(results) < self.total and status == "complete":
-            status = "aborted"
+        status = f"failed: {error}" if error else overall_status(results, self.total)
         self.finished.emit(RunOutcome(results, self.total, status, self.path, error, details))
