@@ -12,25 +12,14 @@ from pathlib import Path
 from labrig.reproduce import Figure
 
 PANEL_PX = (620, 420)
-# Tableau's ten colours: distinct in print and for the common colour-vision deficiencies.
-PALETTE = (
-    "#1f77b4",
-    "#ff7f0e",
-    "#2ca02c",
-    "#d62728",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#bcbd22",
-    "#17becf",
-)
 
 
 def render_png(figure: Figure, path: Path) -> None:
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")  # files only: no screen needed
     import pyqtgraph as pg
     from pyqtgraph.exporters import ImageExporter
+
+    from labrig.gui.plot_style import PALETTE
 
     pg.setConfigOptions(background="w", foreground="k", antialias=True)
     app = pg.mkQApp()
