@@ -152,7 +152,6 @@ class _OutputState:
         self.regen_buffer: np.ndarray | None = None
         self.regen_pos = 0
         self.running = False
-        self.started_at_tick = -1
         self.generated = 0
         self.to_generate = 0  # finite tasks: samples still to output
         self.fault: str | None = None

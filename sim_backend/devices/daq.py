@@ -75,7 +75,7 @@ class SimAnalogOutput(AnalogOutput):
             ao.regen_buffer = np.concatenate(list(ao.queue), axis=1)
             ao.queue.clear()
         ao.to_generate = ao.setup.samples_per_channel
-        ao.running, ao.started_at_tick, ao.generated = True, self._bench.tick, 0
+        ao.running, ao.generated = True, 0
         self._bench.sensor.trigger(self._bench.tick)
 
     def wait_until_done(self, timeout_s: float) -> None:
