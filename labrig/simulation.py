@@ -52,3 +52,18 @@ def simulate(params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) 
         loss_tolerance_rad=LOSS_TOLERANCE * phi0_rad(params, drive.amplitude_v),
     )
     return SimulatedRun(params, drive, rate_hz, drive_v, trajectory, summary)
+
+
+def cycle_steps(params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) -> np.ndarray:
+    """The step of every cycle [rad, along the drive direction] of ``simulate(params, drive,
+    rate_hz, cycles)``, without keeping the trajectory: the fast path for fits, tuning and
+    design studies.
+
+    Same physics, same samples and same cycle windows as `simulate` (its
+    ``summary.steps_rad``, to rounding): cycle k's step is the angle at the start of cycle
+    k + 1 minus at the start of cycle k, both taken one sample after the drive's period
+    edges (the SPA's lag), and the last cycle ends at the run's last sample. Returns a
+    float64 array of ``cycles`` values. ConfigError for a drive the rate cannot sample or
+    ``cycles`` < 1; unlike `simulate`, there is no cap on the number of samples.
+    """
+    return simulate(params, drive, rate_hz, cycles).summary.steps_rad
