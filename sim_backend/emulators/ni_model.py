@@ -76,6 +76,11 @@ PCI_6733 = CardSpec(
 PCI_6251 = CardSpec("PCI-6251", 0x01A6251, 2, 16, 2.86e6, 1.25e6, 8_191, 16, dio_lines=8)
 
 FINITE, CONTINUOUS = "finite", "continuous"
+# DONE: a finite task that output or acquired every sample. NI-DAQmx keeps such a task in the
+# Running state, its device reserved, until Stop Task ("Running to Committed State", NI-DAQmx
+# Key Concepts: "despite the fact that no additional samples are acquired, the task is still in
+# the Running state until this transition occurs"); only a finite read that started the task
+# itself returns it to where it was ("Transitioning the State Backwards").
 IDLE, ARMED, RUNNING, DONE = "idle", "armed", "running", "done"
 
 
@@ -107,6 +112,7 @@ class Task:
     t0_s: float = 0.0  # when it started, on the cards' clock
     generated: int = 0  # samples per channel output (AO) or read (AI) since start
     fault: DaqmxStatus | None = None
+    read_started: bool = False  # started by a read (auto-start), not by Start Task
 
     @property
     def kind(self) -> str:
@@ -430,7 +436,7 @@ class NiSystem:
                 if chunk:
                     self._put(task, block[:, written : written + chunk])
                     written += chunk
-                if auto_start and task.state in (IDLE, DONE):
+                if auto_start and task.state == IDLE:  # a DONE task still runs: see DONE
                     self._start(task)
                 if written == n:
                     return n
@@ -505,7 +511,7 @@ class NiSystem:
             self._start(self.task(name))
 
     def _start(self, task: Task) -> None:
-        if task.state in (ARMED, RUNNING):
+        if task.state in (ARMED, RUNNING, DONE):  # DONE is still running: see DONE
             raise DaqmxStatus(st.CAN_NOT_PERFORM_OP_WHILE_TASK_RUNNING, task.name)
         if not task.channels:
             raise DaqmxStatus(st.CAN_NOT_PERFORM_OP_WHEN_NO_CHANS_IN_TASK, task.name)
@@ -514,7 +520,7 @@ class NiSystem:
             return
         for other in self.tasks.values():
             same = (other.kind, other.device) == (task.kind, task.device)
-            if other is not task and same and other.state in (ARMED, RUNNING):
+            if other is not task and same and other.state in (ARMED, RUNNING, DONE):
                 raise DaqmxStatus(
                     st.PAL_RESOURCE_RESERVED,
                     task.name,
@@ -527,7 +533,7 @@ class NiSystem:
             )
         if task.kind == "ao":
             self._check_ao_buffer(task)
-        task.generated, task.fault = 0, None
+        task.generated, task.fault, task.read_started = 0, None, False
         if task.start_trigger:
             task.state = ARMED
         else:
@@ -813,6 +819,7 @@ class NiSystem:
             self._sync()
             if task.state == IDLE:
                 self._start(task)
+                task.read_started = True
             if samps_per_chan < 0:  # DAQmx_Val_Auto
                 if task.sample_mode == CONTINUOUS:
                     raise DaqmxStatus(
@@ -859,7 +866,7 @@ class NiSystem:
             low = np.array([[c.min_v] for c in task.channels])
             high = np.array([[c.max_v] for c in task.channels])
             if task.sample_mode == FINITE and task.generated >= task.samps_per_chan:
-                self._end(task, DONE)
+                self._end(task, IDLE if task.read_started else DONE)
             return np.clip(np.asarray(data, dtype=np.float64), low, high)
 
     def write_lines(self, name: str, high: np.ndarray) -> None:

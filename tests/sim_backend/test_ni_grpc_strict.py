@@ -178,6 +178,51 @@ def test_a_continuous_regenerating_task_never_finishes_and_keeps_its_place(card:
     assert peak_bytes < 16 * 2**20
 
 
+def test_a_finished_finite_task_keeps_the_card_until_it_is_stopped(card: Card) -> None:
+    """NI-DAQmx Key Concepts, "Running to Committed State": after every sample of a finite
+    task is out, "the task is still in the Running state" until Stop Task. So it keeps its
+    device reserved (another AO task on Dev1 fails to start with -50103
+    PAL_RESOURCE_RESERVED) and cannot be started again (-200479); stopped, both can."""
+    _, options = card
+    with ao_task(options, 10_000.0, AcquisitionType.FINITE, 100) as first:
+        write(first, np.full(100, 1.0))
+        first.start()
+        first.wait_until_done(timeout=1.0)
+        with ao_task(options, 10_000.0, AcquisitionType.FINITE, 100, channel="Dev1/ao1") as other:
+            write(other, np.full(100, 2.0))
+            with pytest.raises(DaqError) as reserved:
+                other.start()
+            assert reserved.value.error_code == DAQmxErrors.PAL_RESOURCE_RESERVED == -50103
+            with pytest.raises(DaqError) as running:
+                first.start()
+            assert running.value.error_code == -200479  # CAN_NOT_PERFORM_OP_WHILE_TASK_RUNNING
+            first.stop()
+            other.start()
+            other.wait_until_done(timeout=1.0)
+            other.stop()
+
+
+def test_a_finite_read_that_started_its_task_gives_the_card_back(card: Card) -> None:
+    """NI-DAQmx Key Concepts, "Transitioning the State Backwards": a finite read that started
+    the task itself returns it to its state before the read once the last sample is read, so
+    the card is free for the next task without a Stop Task."""
+    _, options = card
+    for _ in range(2):
+        with nidaqmx.Task(grpc_options=options) as ai:
+            ai.ai_channels.add_ai_voltage_chan("Dev2/ai0")
+            ai.timing.cfg_samp_clk_timing(
+                1_000.0, sample_mode=AcquisitionType.FINITE, samps_per_chan=10
+            )
+            assert len(ai.read(number_of_samples_per_channel=10)) == 10
+            with nidaqmx.Task(grpc_options=options) as again:
+                again.ai_channels.add_ai_voltage_chan("Dev2/ai1")
+                again.timing.cfg_samp_clk_timing(
+                    1_000.0, sample_mode=AcquisitionType.FINITE, samps_per_chan=10
+                )
+                again.start()  # Dev2's AI is free: the read gave it back
+                again.stop()
+
+
 # ---- underflow ----------------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("onboard_only", "code"),
