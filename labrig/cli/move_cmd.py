@@ -176,6 +176,7 @@ class Move:
     engine: Engine | None = None  # once its session ran
     rest: AngleReading | None = None  # after a move that did not complete: where it rests
     rest_run: str = ""  # ... and where the file says so
+    listeners: list[RunListener] = field(default_factory=list)  # more for its engines: the GUI
 
     def session(self, rig: Rig, control: RunControl) -> Engine:
         """The move, recorded; when it did not complete (an abort, a failure) and the
@@ -235,7 +236,7 @@ class Move:
         recording = RecordingListener(
             self.out, sequence, append=append, operator=self.operator, move=setup
         )
-        engine.listeners = [_move_record(recording, record), recording]
+        engine.listeners = [_move_record(recording, record), recording, *self.listeners]
         try:
             engine.run()
         finally:

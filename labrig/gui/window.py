@@ -31,6 +31,7 @@ from labrig.gui.bridge import LiveBatch, OperatorQuestion, PointStart, RunSignal
 from labrig.gui.browser import Browser
 from labrig.gui.engine_thread import RunOutcome, RunWorker
 from labrig.gui.live_plots import LivePlots
+from labrig.gui.move_panel import MovePanel
 from labrig.gui.operator_prompt import OperatorPrompt
 from labrig.gui.results import ResultsPanel
 from labrig.gui.rig_panel import Output, RigPanel
@@ -107,6 +108,8 @@ class MainWindow(QMainWindow):
         self.tabs.addTab(self.live, "Live")
         self.tabs.addTab(self.results, "Results")
         self.tabs.addTab(self.browser, "Recorded files")
+        self.move_panel = MovePanel(self.session, self.output_dir, operator)
+        self.tabs.addTab(self.move_panel, "Move")
         self.setCentralWidget(self.tabs)
         self.rig_dock = self._dock("Rig", self.rig_panel, Qt.DockWidgetArea.LeftDockWidgetArea)
         self.drive_dock = self._dock(
@@ -141,6 +144,9 @@ class MainWindow(QMainWindow):
         self.sequence_panel.resume_requested.connect(self.resume)
         self.sequence_panel.abort_requested.connect(self.abort)
         self.results.open_in_browser.connect(self.browse)
+        self.move_panel.busy_changed.connect(self._move_busy)
+        self.move_panel.safe_state.connect(self.rig_panel.show_safe_state)
+        self.move_panel.logged.connect(self.log)
         self.device_timer = QTimer(self, interval=500)
         self.device_timer.timeout.connect(self._refresh_devices)
         self.device_timer.start()
@@ -192,6 +198,7 @@ class MainWindow(QMainWindow):
         self.menuBar().addMenu("&Run").addAction(action)
         key = action.shortcut().toString(QKeySequence.SequenceFormat.NativeText)
         self.sequence_panel.abort_button.setText(f"Abort ({key})")
+        self.move_panel.stop_button.setText(f"Stop ({key})")
 
     # --- the rig --------------------------------------------------------------------------
 
@@ -245,6 +252,7 @@ class MainWindow(QMainWindow):
         )
         if not running:
             self._show_idle_output()
+        self.move_panel.refresh()
 
     def _show_idle_output(self) -> None:
         if not self.session.connected:
@@ -460,13 +468,14 @@ class MainWindow(QMainWindow):
 
     @property
     def running(self) -> bool:
-        return self.worker is not None
+        return self.worker is not None or self.move_panel.busy
 
     def _show_controls(self) -> None:
         paused = self.worker is not None and self.worker.control.paused
         self.sequence_panel.set_running(self.running, paused=paused, can_run=self.can_run)
         self.editor.set_editable(not self.running)
         self.rig_panel.set_busy(self.running)
+        self.move_panel.set_locked(self.worker is not None)
 
     def start_run(self) -> bool:
         """Start the edited sequence on the connected rig; False (and why, in the log) if not."""
@@ -519,6 +528,7 @@ class MainWindow(QMainWindow):
     def abort(
         self, reason: str = "aborted by the operator", by: EndedBy = EndedBy.OPERATOR
     ) -> None:
+        self.move_panel.stop(reason, by)
         if self.worker is not None:
             self.worker.control.abort(reason, by)
             self.log("aborting: ramping to 0 V")
@@ -625,6 +635,14 @@ class MainWindow(QMainWindow):
         if self._close_after_run:
             self.close()
 
+    def _move_busy(self, busy: bool) -> None:
+        if busy:
+            self.rig_panel.show_output(Output.DRIVING, "moving (the Move tab)")
+        self._show_controls()
+        self._show_rig()
+        if not busy and self._close_after_run:
+            self.close()
+
     # --- files ----------------------------------------------------------------------------
 
     def browse(self, path: Path | None) -> None:
@@ -673,7 +691,7 @@ class MainWindow(QMainWindow):
         return answer == QMessageBox.StandardButton.Abort
 
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt's name)
-        if self.worker is not None:
+        if self.running:
             if self._close_after_run or self.confirm_close_during_run():
                 self._close_after_run = True
                 # closes when the engine has reached 0 V (see _finished)

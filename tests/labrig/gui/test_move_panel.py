@@ -1,0 +1,210 @@
+"""The move panel (issue 16) in the main window, on the simulated paper bench (configs/sim.toml,
+sensor noise on), unpaced: a move from the panel reaches the target within tolerance, shows
+the phases it went through (typed `MovePhase`s from the positioner) and the final error, and
+is recorded as `labrig move` records it; Stop (Esc) mid-move ends at the safe state, and says
+where the rotor rests; a target beyond the soft limits is refused in one line with nothing
+output; Where reads the angle with the amplifier never enabled.
+
+Every wait is on a signal (generous timeouts), never on the clock: the Stop test holds the
+engine's thread in the coarse phase until the GUI has asked for the abort, so the abort
+comes mid-move whatever the machine's speed (on a rig whose watchdog that hold cannot trip).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6.QtCore import Qt
+from pytestqt.qtbot import QtBot
+
+import labrig.recording
+from labrig.gui.move_panel import MoveDone, MovePanel, PhaseEntered, WhereDone
+from labrig.gui.rig_panel import Output
+from labrig.gui.window import MainWindow
+from labrig.positioning.move import MovePhase
+from labrig.run_state import EndedBy, RunStatus
+from sim_backend.devices.amplifier import SimAmplifier
+from sim_backend.devices.daq import SimAnalogOutput
+
+from .conftest import ROOT, RUN_TIMEOUT_MS, type_into
+from .test_window import click
+
+TOLERANCE_RAD = 1e-6  # the default
+
+
+@pytest.fixture
+def sim_rig(tmp_path: Path) -> Path:
+    """configs/sim.toml with a watchdog a held engine thread (the Stop test) cannot trip."""
+    rig = tmp_path / "rig.toml"
+    text = (ROOT / "configs" / "sim.toml").read_text(encoding="utf-8")
+    rig.write_text(text.replace("watchdog_s = 2.0", "watchdog_s = 60.0"), encoding="utf-8")
+    assert "watchdog_s = 60.0" in rig.read_text(encoding="utf-8")
+    return rig
+
+
+@pytest.fixture
+def panel(make_window: Callable[..., MainWindow], sim_rig: Path) -> Iterator[MovePanel]:
+    window = make_window(sim_rig)
+    window.tabs.setCurrentWidget(window.move_panel)
+    yield window.move_panel
+    window.move_panel.stop("test teardown")
+    assert window.move_panel.join(60.0)
+
+
+@pytest.fixture
+def outputs(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
+    """How often the simulated amplifier was enabled and the simulated AO started."""
+    counts = {"enable": 0, "start": 0}
+    enable, start = SimAmplifier.enable, SimAnalogOutput.start
+
+    def counted_enable(self: SimAmplifier) -> None:
+        counts["enable"] += 1
+        enable(self)
+
+    def counted_start(self: SimAnalogOutput) -> None:
+        counts["start"] += 1
+        start(self)
+
+    monkeypatch.setattr(SimAmplifier, "enable", counted_enable)
+    monkeypatch.setattr(SimAnalogOutput, "start", counted_start)
+    return counts
+
+
+def window_of(panel: MovePanel) -> MainWindow:
+    window = panel.window()
+    assert isinstance(window, MainWindow)
+    return window
+
+
+def finished(qtbot: QtBot, panel: MovePanel, start: Callable[[], object]) -> MoveDone | WhereDone:
+    with qtbot.waitSignal(panel.done, timeout=RUN_TIMEOUT_MS) as blocker:
+        start()
+    done = blocker.args[0]
+    assert isinstance(done, MoveDone | WhereDone)
+    return done
+
+
+def in_order(seen: list[MovePhase], wanted: list[MovePhase]) -> bool:
+    remaining = iter(seen)
+    return all(phase in remaining for phase in wanted)
+
+
+def test_a_move_from_the_panel_reaches_the_target_and_shows_its_phases_and_error(
+    qtbot: QtBot, panel: MovePanel
+) -> None:
+    type_into(qtbot, panel.target, "2")  # mrad: ten steps of ~0.2 mrad, then the SPA's stroke
+    done = finished(qtbot, panel, lambda: click(qtbot, panel.go_button))
+    assert isinstance(done, MoveDone)
+    assert done.error == "" and done.failure is None
+    shown = done.shown
+    assert shown is not None and shown["end_state"] == "complete"
+    assert shown["target_rad"] == 2e-3
+    assert abs(shown["final_error_rad"]) <= TOLERANCE_RAD  # parked, the sensor's mean
+    assert shown["steps"] > 0
+    # the phases, as the positioner entered them, in order; the table holds the record's
+    seen = panel.phases_seen
+    assert seen[0] is MovePhase.LOCATE and seen[-1] is MovePhase.DONE
+    assert in_order(seen, [MovePhase.COARSE, MovePhase.FINE, MovePhase.HOLD, MovePhase.PARK])
+    items = [panel.phase_table.item(r, 0) for r in range(panel.phase_table.rowCount())]
+    rows = [item.text() if item is not None else "" for item in items]
+    assert rows == [p["name"] for p in shown["phases"]]
+    assert [p.value for p in seen[:-1]] == rows
+    # the final error as the panel says it, and where it is recorded
+    text = panel.result.text()
+    assert f"final error {shown['final_error_rad'] * 1e6:+.3f} ±" in text
+    assert shown["file"] in text and shown["run"] == "session_0001/run_0001"
+    assert panel.phase_label.text() == "complete"
+    # the live error plot: target − angle, from the whole distance at the start to within
+    # the tolerance at the end (1 ms means: ~1.2 µrad of noise each)
+    t, error_urad = panel.error_curve.getData()
+    assert len(t) > 100 and bool(np.all(np.diff(t) > 0))
+    assert error_urad[0] == pytest.approx(2000.0, abs=20.0)  # at rest at 0 rad, target 2 mrad
+    tail = error_urad[t > shown["final_window_s"][0]]
+    assert abs(tail.mean()) <= 2 * TOLERANCE_RAD * 1e6
+    # recorded as labrig move records it
+    with labrig.recording.open(Path(shown["file"])) as recording:
+        (run,) = recording.runs
+        assert (run.kind, run.status) == ("move", "complete")
+        assert run.move is not None and run.move.value_rad == shown["final_angle_rad"]
+    assert window_of(panel).rig_panel.output_state is Output.SAFE
+    # Where then sees the same rotor, at rest where it parked
+    where = finished(qtbot, panel, lambda: click(qtbot, panel.where_button))
+    assert isinstance(where, WhereDone) and where.reading is not None
+    r = where.reading
+    sigma = math.hypot(r.uncertainty_rad, shown["error_uncertainty_rad"])
+    assert r.angle_rad == pytest.approx(shown["final_angle_rad"], abs=5 * sigma)
+    assert f"{r.angle_rad * 1e3:.6f} mrad" in panel.where_label.text()
+
+
+def test_stop_mid_move_ends_at_the_safe_state_and_says_where_the_rotor_rests(
+    qtbot: QtBot, panel: MovePanel, outputs: dict[str, int]
+) -> None:
+    window = window_of(panel)
+    asked = threading.Event()
+
+    def hold_in_coarse(entered: PhaseEntered) -> None:  # on the engine's thread
+        if entered.phase is MovePhase.COARSE:
+            asked.wait(RUN_TIMEOUT_MS / 1000)
+
+    panel.signals.phase.connect(hold_in_coarse, Qt.ConnectionType.DirectConnection)
+    type_into(qtbot, panel.target, "20")  # 100 steps: far from over when it is held
+    assert panel.stop_button.text() == "Stop (Esc)"
+    with qtbot.waitSignal(panel.done, timeout=RUN_TIMEOUT_MS) as blocker:
+        click(qtbot, panel.go_button)
+        qtbot.waitUntil(lambda: panel.phase_label.text() == "coarse", timeout=RUN_TIMEOUT_MS)
+        assert window.running and not window.sequence_panel.run_button.isEnabled()
+        qtbot.keyClick(window, Qt.Key.Key_Escape)  # the window's abort: the move's too
+        asked.set()
+    done = blocker.args[0]
+    assert isinstance(done, MoveDone) and done.end is not None and done.shown is not None
+    assert (done.end.status, done.end.ended_by) == (RunStatus.ABORTED, EndedBy.OPERATOR)
+    assert done.end.safe.at_zero
+    assert panel.phases_seen[-1] is MovePhase.COARSE  # nothing after the abort
+    assert panel.phase_label.text().startswith("aborted")
+    assert window.rig_panel.output_state is Output.SAFE
+    assert outputs["enable"] == 1, "the read of where it rests energised the amplifier again"
+    rest = done.shown["rest"]
+    assert rest is not None and rest["run"] == "session_0002/run_0001"
+    assert -1e-3 < rest["angle_rad"] < 20e-3  # somewhere on the way, not at the target
+    assert f"{rest['angle_rad'] * 1e3:.6f} mrad" in panel.result.text()
+    with labrig.recording.open(Path(done.shown["file"])) as recording:
+        run = recording.run(1)
+        assert (run.kind, run.status, run.ended_by) == ("move", "aborted", "operator")
+    assert not window.running and panel.go_button.isEnabled()
+
+
+@pytest.mark.parametrize(("mode", "value_mrad"), [("to", "1000000"), ("by", "-1e7")])
+def test_a_target_beyond_the_soft_limits_is_refused_with_one_line_and_no_output(
+    qtbot: QtBot, panel: MovePanel, outputs: dict[str, int], mode: str, value_mrad: str
+) -> None:
+    (panel.to_mode if mode == "to" else panel.by_mode).setChecked(True)
+    type_into(qtbot, panel.target, value_mrad)
+    click(qtbot, panel.go_button)
+    text = panel.message.text()
+    assert "soft limits" in text and "\n" not in text
+    assert not panel.busy and outputs == {"enable": 0, "start": 0}
+    window = window_of(panel)
+    assert not list(window.output_dir.glob("*.h5"))  # nothing recorded either
+    assert window.rig_panel.output_state is Output.SAFE
+    assert panel.go_button.isEnabled()  # ready for a target that is allowed
+
+
+def test_where_shows_the_angle_without_energising(
+    qtbot: QtBot, panel: MovePanel, outputs: dict[str, int]
+) -> None:
+    done = finished(qtbot, panel, lambda: click(qtbot, panel.where_button))
+    assert isinstance(done, WhereDone) and done.error == "" and done.reading is not None
+    r = done.reading
+    assert abs(r.angle_rad) < 5e-6  # the simulated rotor starts at 0 rad
+    assert 0 < r.uncertainty_rad < 0.5e-6  # 50 ms of 11.6 µrad samples: ~0.16 µrad
+    assert r.samples >= 4000
+    assert f"{r.angle_rad * 1e3:.6f} mrad ± {r.uncertainty_rad * 1e6:.3f} µrad" in (
+        panel.where_label.text()
+    )
+    assert outputs["enable"] == 0  # a read at 0 V: the amplifier stays disabled
+    assert done.end is not None and done.end.safe.at_zero
