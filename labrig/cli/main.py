@@ -26,6 +26,7 @@ from labrig.cli import (
     emulate_cmd,
     export_cmd,
     gui_cmd,
+    identify_cmd,
     init_cmd,
     inspect_cmd,
     move_cmd,
@@ -34,6 +35,7 @@ from labrig.cli import (
     reproduce_cmd,
     run_cmd,
     simulate_cmd,
+    study_cmd,
     where_cmd,
 )
 
@@ -64,6 +66,8 @@ COMMANDS = (
     recover_cmd,
     simulate_cmd,
     reproduce_cmd,
+    identify_cmd,
+    study_cmd,
     gui_cmd,
     emulate_cmd,
 )

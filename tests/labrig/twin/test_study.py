@@ -1,0 +1,206 @@
+"""`labrig study`: designs, the study file, resume after SIGKILL, the CLI.
+
+Every cluster here is a small in-process one (threads); nothing is asserted about speed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from labrig.cli.main import main
+from labrig.reproduce import power, steady_step_rad
+from labrig.twin.design import RANDOM_BLOCK, Axis, Design
+from labrig.twin.points import STATUS_OK, STATUS_PHYSICS, evaluate
+from labrig.twin.study import cluster_client, run_study
+from labrig.twin.study_file import StudyWriter, read_results
+from labrig.twin.study_spec import load_study
+from sim_backend.physics import FrictionParams
+
+GRID = """
+[study]
+design = "grid"
+cycles = 3
+batch = 2
+[fixed]
+waveform = "power"
+amplitude_v = 100.0
+frequency_hz = 500.0
+rise_s = 1e-3
+return_s = 20e-6
+[axes]
+load_kg = { values = [0.0, 1e-3, 3e-3] }
+n = { values = [4.0, 10.0, 16.0] }
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_a_grid_runs_its_first_axis_outermost() -> None:
+    d = Design("grid", (Axis("a", 0, 1, values=(0.0, 1.0)), Axis("b", 0, 2, num=3)), 6)
+    assert d.values(np.arange(6)).tolist() == [
+        [0, 0], [0, 1], [0, 2], [1, 0], [1, 1], [1, 2]
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize("method", ["random", "lhs"])
+def test_a_point_is_the_same_however_the_points_are_batched(method: str) -> None:
+    size = RANDOM_BLOCK + 100
+    d = Design(method, (Axis("n", 1, 32), Axis("preload_n", 0.01, 0.1, log=True)), size, seed=7)
+    whole = d.values(np.arange(size))
+    for rows in (np.array([0, RANDOM_BLOCK + 3, 5]), np.arange(RANDOM_BLOCK - 2, RANDOM_BLOCK + 2)):
+        assert np.array_equal(d.values(rows), whole[rows])
+    assert (whole[:, 0] >= 1).all() and (whole[:, 0] < 32).all()
+    assert (whole[:, 1] >= 0.01).all() and (whole[:, 1] < 0.1).all()
+    other = Design(method, d.axes, size, seed=8).values(np.arange(size))
+    assert not np.array_equal(other, whole)
+
+
+def test_a_latin_hypercube_puts_one_point_in_every_stratum_of_every_axis() -> None:
+    size = 500
+    d = Design("lhs", (Axis("n", 0, 1), Axis("load_kg", 0, 1), Axis("rise_s", 0, 1)), size, 3)
+    strata = np.floor(d.values(np.arange(size)) * size).astype(int)
+    for k in range(3):
+        assert sorted(strata[:, k]) == list(range(size))
+
+
+def test_points_are_the_papers_steady_steps_and_refused_physics_is_said() -> None:
+    """The step of a point is labrig reproduce's (Fig. 10): the mean of the cycles after the
+    first; a 3 g load that 0.06 N cannot hold is status 'physics refused', not a number."""
+    study = load_study(write(Path(os.environ.get("TMPDIR", "/tmp")), GRID, "h8_grid.toml"))
+    out = evaluate(study.setting, study.design.names, study.design.values(np.arange(9)))
+    for i, (load_kg, n) in enumerate(study.design.values(np.arange(9))):
+        if load_kg > 2e-3:
+            assert out["status"][i] == STATUS_PHYSICS and np.isnan(out["mean_step_rad"][i])
+            continue
+        expected = steady_step_rad(FrictionParams(load_kg=load_kg), power(n))
+        assert out["status"][i] == STATUS_OK
+        assert out["mean_step_rad"][i] == pytest.approx(expected, rel=1e-12)
+        assert out["mean_velocity_rad_s"][i] == pytest.approx(expected * 500.0)
+
+
+def test_a_study_writes_one_row_per_point_with_units_and_nexus_attributes(tmp_path: Path) -> None:
+    study = load_study(write(tmp_path, GRID))
+    out = tmp_path / "s.h5"
+    seen: list[int] = []
+    with cluster_client(None, 2, processes=False) as client:
+        final = run_study(study, out, client, lambda p: seen.append(p.done))
+    assert (final.done, final.total, final.computed) == (9, 9, 9)
+    assert seen[0] == 0 and seen[-1] == 9 and seen == sorted(seen)
+    expected = evaluate(study.setting, study.design.names, study.design.values(np.arange(9)))
+    with read_results(out) as data:
+        assert data.attrs["NX_class"] == "NXdata" and data.attrs["signal"] == "mean_step_rad"
+        assert list(data.attrs["axes"]) == ["load_kg"] and data.attrs["n_indices"] == 0
+        assert data["mean_step_rad"].attrs["units"] == "rad"
+        assert data["load_kg"].attrs["units"] == "kg"
+        assert data["done"][()].tolist() == [1] * 9
+        assert np.array_equal(data["mean_step_rad"][()], expected["mean_step_rad"], equal_nan=True)
+        assert data["n"][()].tolist() == [4, 10, 16] * 3
+    with cluster_client(None, 1, processes=False) as client:  # done: nothing computed again
+        assert run_study(study, out, client).computed == 0
+
+
+KILLER = """
+import os, signal, sys
+from pathlib import Path
+from labrig.twin.study import cluster_client, run_study
+from labrig.twin.study_spec import load_study
+
+def kill_after(p):
+    if p.done >= int(sys.argv[3]):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+with cluster_client(None, 1, processes=False) as client:
+    run_study(load_study(Path(sys.argv[1])), Path(sys.argv[2]), client, kill_after)
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL")
+def test_a_study_killed_with_sigkill_opens_and_resumes_losing_no_finished_point(
+    tmp_path: Path,
+) -> None:
+    """The writer is killed (SIGKILL, in the process: no cleanup of any kind) once 8 of 24
+    points are done; the file opens, its done rows are whole, and a restart computes exactly
+    the others: the result is the uninterrupted study's, row for row."""
+    text = GRID.replace("[0.0, 1e-3, 3e-3]", "[0.0, 0.5e-3, 1e-3, 1.5e-3]").replace(
+        "[4.0, 10.0, 16.0]", "[2.0, 6.0, 10.0, 14.0, 18.0, 24.0]"
+    )
+    path, out = write(tmp_path, text), tmp_path / "killed.h5"
+    killed = subprocess.run([sys.executable, "-c", KILLER, str(path), str(out), "8"], check=False)
+    assert killed.returncode == -signal.SIGKILL
+    with read_results(out) as data:
+        done_before = int(data["done"][()].sum())
+        steps = data["mean_step_rad"][()]
+    assert 8 <= done_before < 24
+    study = load_study(path)
+    with cluster_client(None, 2, processes=False) as client:
+        final = run_study(study, out, client)
+    assert (final.computed, final.done) == (24 - done_before, 24)
+    expected = evaluate(study.setting, study.design.names, study.design.values(np.arange(24)))
+    with read_results(out) as data:
+        assert np.array_equal(data["mean_step_rad"][()], expected["mean_step_rad"])
+        done_rows = ~np.isnan(steps)
+        assert np.array_equal(steps[done_rows], expected["mean_step_rad"][done_rows])
+
+
+def test_a_file_of_another_study_or_being_written_is_refused(tmp_path: Path) -> None:
+    study = load_study(write(tmp_path, GRID))
+    out = tmp_path / "s.h5"
+    with cluster_client(None, 1, processes=False) as client:
+        run_study(study, out, client)
+    other = load_study(write(tmp_path, GRID.replace("cycles = 3", "cycles = 4"), "o.toml"))
+    with pytest.raises(Exception, match="recorded from another study"):
+        StudyWriter(out, other)
+    writer = StudyWriter(out, study)
+    try:
+        with pytest.raises(Exception, match="another labrig study is writing"):
+            StudyWriter(out, study)
+    finally:
+        writer.close()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[study]\ndesign = 'sobol'\n[axes]\nn = { low = 1, high = 2 }", "allowed: grid, random"),
+        ("[study]\ndesign = 'lhs'\npoints = 10\n[axes]\nnn = { low = 1, high = 2 }", "'n'"),
+        ("[study]\ndesign = 'random'\npoints = 10\n[axes]\nn = { low = 3, high = 2 }", "below"),
+        ("[study]\n[axes]\nn = { start = 1, stop = 2, num = 2 }\n[fixed]\nn = 3.0", "both"),
+        ("[study]\ndesign = 'lhs'\n[axes]\nn = { low = 1, high = 2 }", "study.points"),
+    ],
+)
+def test_a_bad_study_file_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
+) -> None:
+    assert main(["study", str(write(tmp_path, text)), "--threads"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_the_cli_runs_a_study_and_draws_its_heat_map(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from labrig.twin.heatmap import heat_map
+
+    path, out = write(tmp_path, GRID), tmp_path / "g.h5"
+    args = ["study", str(path), "--out", str(out), "--threads", "--workers", "1"]
+    assert main([*args, "--plot", "n", "load_kg", "mean_step_rad"]) == 0
+    assert "9/9 points done" in capsys.readouterr().out
+    png = out.with_suffix(".png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    m = heat_map(out, "n", "load_kg", "mean_step_rad")
+    assert m.cells.shape == (3, 3)  # the grid's own values, not equal bins
+    with read_results(out) as data:
+        assert m.cells[2, 0] == data["mean_step_rad"][2]  # n = 16, 0 g
+    assert np.isnan(m.cells[:, 2]).all()  # 3 g: refused, no cell
