@@ -13,11 +13,17 @@ starts in the drive stream, and sensor samples carry times on the same timebase.
   a cycle whose drive is predicted to slip (`CycleTiming.slip_onset_share`) but whose lag
   is not above it is `NEAR_N_STAR`, not resolved, rather than a label the data cannot
   back (docs/physics.md).
+The run's mode is decided from all its cycles together where they stick through the rise or
+slip at its end: the drive is periodic, so the mean of the cycles' lags (each read at the
+same phase of the drive: the ensemble average of the sensor, read at T1) has √cycles less
+noise than one cycle's; the run slips at T1 if that mean is above `ENSEMBLE_SIGMAS` of its
+noise, the rest windows' spread over √cycles.
 Memory is bounded: samples older than the cycle being analysed are dropped.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -35,6 +41,11 @@ REST_SHARE = 0.4
 # sensor's lag compensation and the SPA's delay) then stay below it, 20 of 20 in most runs
 LAG_FLOOR_SIGMAS = 1.5
 LAG_FLOOR_SHARE = 0.1  # of φ0: 11.7 µrad at the paper bench
+# The run's ensemble lag is a slip above 3 sigma of its noise (1.5 µrad for 20 cycles of the
+# paper bench): the stick runs of the Fig. 10 sweep and a second one read 2.6 sigma at most
+# (an offset of ~1 sigma, the SPA's delay), the slips past n* + 1 from 3.7 sigma
+ENSEMBLE_SIGMAS = 3.0
+RISE_MODES = ("stick-shoot", "stick-slip-shoot", NEAR_N_STAR)  # what the lag decides between
 
 
 @dataclass(frozen=True)
@@ -66,6 +77,7 @@ class MeasuredCycles:
         self._angle = np.zeros(0)
         self._last_sample_s = -np.inf  # time of the last sample received, valid or not
         self._dt_s = timing.period_s  # the sensor's sample period, from its blocks
+        self._lags = _LagSums()  # of the cycles whose mode the lag decides
 
     def add_cycle(self, start_s: float) -> None:
         self._starts.append(start_s)
@@ -99,7 +111,28 @@ class MeasuredCycles:
         return closed
 
     def summary(self) -> StepSummary:
-        return StepSummary.running(self._stats, frequency_hz=1.0 / self.timing.period_s)
+        """The run's results; its mode from the ensemble of its cycles where it sticks
+        through the rise or slips at its end (the module's docstring)."""
+        mode = None
+        if self._stats.mode in RISE_MODES and self._lags.count:
+            if self._lags.mean_rad > ENSEMBLE_SIGMAS * self._lags.noise_rad:
+                mode = "stick-slip-shoot"
+            else:
+                mode = NEAR_N_STAR if self._slip_predicted else "stick-shoot"
+        return StepSummary.running(self._stats, 1.0 / self.timing.period_s, mode)
+
+    @property
+    def ensemble_lag_rad(self) -> tuple[float, float]:
+        """The lag at T1 of the cycles' ensemble average and its noise (NaN without cycles
+        the lag decides): what the run's "stick-slip-shoot" is read from."""
+        if not self._lags.count:
+            return math.nan, math.nan
+        return self._lags.mean_rad, self._lags.noise_rad
+
+    @property
+    def _slip_predicted(self) -> bool:
+        onset = self.timing.slip_onset_share
+        return onset is not None and 0 < onset < 1
 
     def _rest_window(self, boundary_s: float) -> tuple[float, float]:
         return rest_window(self.timing, boundary_s)
@@ -129,20 +162,42 @@ class MeasuredCycles:
         floor = 3.0 * float(rest.std()) / np.sqrt(width)
         loss = max(0.0, peak - end)
         lag = tm.phi0_rad - (at_rise_end - begin)
-        lag_noise = float(rest.std()) * np.sqrt(1 / max(1, near.size) + 1 / before.size)
-        lag_floor = max(LAG_FLOOR_SIGMAS * lag_noise, LAG_FLOOR_SHARE * tm.phi0_rad)
-        onset = tm.slip_onset_share
+        lag_var = float(rest.var()) * (1 / max(1, near.size) + 1 / before.size)
+        lag_floor = max(LAG_FLOOR_SIGMAS * np.sqrt(lag_var), LAG_FLOOR_SHARE * tm.phi0_rad)
         if _drifts(rest):
             mode = "slip-slip"
         elif loss > max(floor, 0.02 * tm.phi0_rad):
             mode = "stick-slip"
         elif lag > lag_floor:
             mode = "stick-slip-shoot"
-        elif onset is not None and 0 < onset < 1:  # a slip the model sees, the data cannot
+        elif self._slip_predicted:  # a slip the model sees, this cycle's data cannot
             mode = NEAR_N_STAR
         else:
             mode = "stick-shoot"
+        if mode in RISE_MODES:
+            self._lags = self._lags.added(lag, lag_var)
         return CycleResult(index, start_s, end - begin, max(0.0, peak - at_rise_end), loss, mode)
+
+
+@dataclass(frozen=True)
+class _LagSums:
+    """The cycles' lags at T1 summed: their mean is the ensemble average's lag."""
+
+    count: int = 0
+    sum_rad: float = 0.0
+    var_sum_rad2: float = 0.0  # of the cycles' lag noise, from their rest windows
+
+    def added(self, lag_rad: float, var_rad2: float) -> _LagSums:
+        return _LagSums(self.count + 1, self.sum_rad + lag_rad, self.var_sum_rad2 + var_rad2)
+
+    @property
+    def mean_rad(self) -> float:
+        return self.sum_rad / self.count
+
+    @property
+    def noise_rad(self) -> float:
+        """The mean's noise: √(Σ var) / count (independent noise from cycle to cycle)."""
+        return float(np.sqrt(self.var_sum_rad2)) / self.count
 
 
 def rest_window(tm: CycleTiming, boundary_s: float) -> tuple[float, float]:

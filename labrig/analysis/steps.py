@@ -167,14 +167,19 @@ class StepSummary:
     cycles: tuple[CycleResult, ...]
     frequency_hz: float
     stats: StepStats = field(default_factory=StepStats)
+    # the run's mode where its analysis decided it from all cycles together (the ensemble
+    # average of `labrig.analysis.measured`); None: the most frequent cycle mode
+    point_mode: str | None = None
 
     def __post_init__(self) -> None:
         if self.cycles and self.stats.count == 0:
             object.__setattr__(self, "stats", StepStats.of(self.cycles))
 
     @classmethod
-    def running(cls, stats: StepStats, frequency_hz: float) -> StepSummary:
-        return cls((), frequency_hz, stats)
+    def running(
+        cls, stats: StepStats, frequency_hz: float, point_mode: str | None = None
+    ) -> StepSummary:
+        return cls((), frequency_hz, stats, point_mode)
 
     @property
     def count(self) -> int:
@@ -204,7 +209,7 @@ class StepSummary:
 
     @property
     def mode(self) -> str:
-        return self.stats.mode
+        return self.point_mode or self.stats.mode
 
 
 def analyse_cycles(
