@@ -9,8 +9,9 @@ here by implementing `DisplacementSource`.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, Self
 
 import numpy as np
 
@@ -40,3 +41,16 @@ def raw_counts(displacement_m: np.ndarray, range_m: float, full_scale_raw: int) 
     """Metres → the sensor's integer counts, saturating like the sensor at 0 and 0xFFFFFF."""
     counts = np.rint(np.asarray(displacement_m, dtype=np.float64) / range_m * full_scale_raw)
     return np.clip(np.nan_to_num(counts, nan=0.0), 0, 0xFFFFFF).astype(np.int32)
+
+
+class ClosedOnExit(ABC):
+    """An emulator serving on its own threads until `close`; ``with`` closes it."""
+
+    @abstractmethod
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()

@@ -32,14 +32,17 @@ import select
 import threading
 import time
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Self
 
 import numpy as np
 
 from drivers.capancdt import telegram
 from drivers.errors import ProtocolError
-from sim_backend.emulators.capancdt import DisplacementSource, SineSource, raw_counts
+from sim_backend.emulators.capancdt import (
+    ClosedOnExit,
+    DisplacementSource,
+    SineSource,
+    raw_counts,
+)
 
 _POLL_S = 0.02  # how often the serving loop looks at the stop flag
 # where a data request can be (SD DA SA FC FCS ED): its checksum is checked on a match, so
@@ -61,7 +64,7 @@ class PollFaults:
     disconnect_after_requests: int | None = None  # then the pty is closed
 
 
-class CapaNCDT61x4Emulator:
+class CapaNCDT61x4Emulator(ClosedOnExit):
     """Serves on a fresh pty; ``port`` is the path to open (e.g. /dev/pts/5)."""
 
     def __init__(
@@ -94,17 +97,6 @@ class CapaNCDT61x4Emulator:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, daemon=True)
         self._thread.start()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def close(self) -> None:
         """Stop answering and close the pty: an open driver sees its port vanish."""

@@ -41,8 +41,6 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from types import TracebackType
-from typing import Self
 
 import numpy as np
 
@@ -54,7 +52,12 @@ from drivers.capancdt.stream import (
     HeaderOrder,
     encode_packet,
 )
-from sim_backend.emulators.capancdt import DisplacementSource, SineSource, raw_counts
+from sim_backend.emulators.capancdt import (
+    ClosedOnExit,
+    DisplacementSource,
+    SineSource,
+    raw_counts,
+)
 
 SLOTS = 4  # channel slots of a 6200 controller
 SAMPLE_TIME_STEP_US = 256
@@ -86,7 +89,7 @@ class _Rejected(Exception):
         self.error = error
 
 
-class CapaNCDT6200Emulator:
+class CapaNCDT6200Emulator(ClosedOnExit):
     """Listens on ``host``; ports 0 mean any free port (see ``command_port``, ``data_port``)."""
 
     def __init__(
@@ -141,17 +144,6 @@ class CapaNCDT6200Emulator:
         ]
         for thread in self._threads:
             thread.start()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def close(self) -> None:
         """Stop serving and drop every connection at once (as a controller losing power)."""
