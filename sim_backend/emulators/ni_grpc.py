@@ -350,6 +350,16 @@ class _Service:
             raise self._no_attribute(rpc, note["attribute"], task)
         return getattr(self.pb, f"{rpc}Response")(value=values[note["attribute"]])
 
+    def _channel_counts(
+        self, rpc: str, request: Any, note: dict[str, Any], num_chans: int, bytes_per_chan: int
+    ) -> Any:
+        """A read or write UInt32 attribute: ``num_chans`` (the stream readers and writers
+        check it) or ``bytes_per_chan`` of digital lines (one line per channel: Task.read and
+        Task.write ask)."""
+        task = self.system.task(request.task.name)
+        values = {num_chans: len(task.channels), bytes_per_chan: 1}
+        return self._answer(rpc, note, values, task.name)
+
     # ---- system, device, errors -----------------------------------------------------------
     def GetSystemInfoAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
         versions = dict(zip((0x1272, 0x1923, 0x2F22), DRIVER_VERSION, strict=True))
@@ -358,16 +368,14 @@ class _Service:
     def GetDeviceAttributeString(self, request: Any, note: dict[str, Any]) -> Any:
         note["channel"] = request.device_name
         card = self.system.card(request.device_name)
-        if note["attribute"] != 0x0631:  # DAQmx_Dev_ProductType
-            raise self._no_attribute("GetDeviceAttributeString", note["attribute"])
-        return self.pb.GetDeviceAttributeStringResponse(value=card.product_type)
+        # 0x0631: DAQmx_Dev_ProductType, the only one emulated
+        return self._answer("GetDeviceAttributeString", note, {0x0631: card.product_type})
 
     def GetDeviceAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
         note["channel"] = request.device_name
         card = self.system.card(request.device_name)
-        if note["attribute"] != 0x0632:  # DAQmx_Dev_SerialNum
-            raise self._no_attribute("GetDeviceAttributeUInt32", note["attribute"])
-        return self.pb.GetDeviceAttributeUInt32Response(value=card.serial)
+        # 0x0632: DAQmx_Dev_SerialNum, the only one emulated
+        return self._answer("GetDeviceAttributeUInt32", note, {0x0632: card.serial})
 
     # ---- task life cycle ------------------------------------------------------------------
     def CreateTask(self, request: Any, note: dict[str, Any]) -> Any:
@@ -472,12 +480,8 @@ class _Service:
         self.system.set_regeneration(request.task.name, value == _ALLOW_REGENERATION)
 
     def GetWriteAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
-        task = self.system.task(request.task.name)
-        values = {
-            0x217E: len(task.channels),  # Write_NumChans: the stream writers check it
-            0x217F: 1,  # Write_DigitalLines_BytesPerChan: one line per channel, Task.write asks
-        }
-        return self._answer("GetWriteAttributeUInt32", note, values, task.name)
+        # Write_NumChans, Write_DigitalLines_BytesPerChan
+        return self._channel_counts("GetWriteAttributeUInt32", request, note, 0x217E, 0x217F)
 
     def GetWriteAttributeUInt64(self, request: Any, note: dict[str, Any]) -> Any:
         task = self.system.task(request.task.name)
@@ -522,12 +526,8 @@ class _Service:
         return self.pb.GetReadAttributeStringResponse(value=", ".join(task.physical))
 
     def GetReadAttributeUInt32(self, request: Any, note: dict[str, Any]) -> Any:
-        task = self.system.task(request.task.name)
-        values = {
-            0x217B: len(task.channels),  # Read_NumChans: the stream readers check it
-            0x217C: 1,  # Read_DigitalLines_BytesPerChan: one line per channel, Task.read asks
-        }
-        return self._answer("GetReadAttributeUInt32", note, values, task.name)
+        # Read_NumChans, Read_DigitalLines_BytesPerChan
+        return self._channel_counts("GetReadAttributeUInt32", request, note, 0x217B, 0x217C)
 
     def ReadAnalogF64(self, request: Any, note: dict[str, Any]) -> Any:
         task = self.system.task(request.task.name)
