@@ -239,24 +239,13 @@ def preflight(
     amp, spa = config.amplifier, config.spa
     daq_min_v, daq_max_v = output_range_v
     codes = (float(daq_v.max()) - float(daq_v.min())) / lsb_v
-    hi, lo = float(spa_v.max()), float(spa_v.min())
     return [
         Check("DAQ sample rate", rate_hz, max_rate_hz, "Hz", True, "daq.rate_hz"),
-        Check(
+        *_volt_range(
             "DAQ output",
-            float(daq_v.max()),
-            min(daq_max_v, amp.input_max_v),
-            "V",
-            True,
-            "drive.amplitude_v (the limit: amplifier.input_max_v and the DAQ's range)",
-        ),
-        Check(
-            "DAQ output",
-            float(daq_v.min()),
-            max(daq_min_v, amp.input_min_v),
-            "V",
-            False,
-            "drive.amplitude_v (the limit: amplifier.input_min_v and the DAQ's range)",
+            daq_v,
+            (max(daq_min_v, amp.input_min_v), min(daq_max_v, amp.input_max_v)),
+            "drive.amplitude_v (the limit: amplifier.input_{}_v and the DAQ's range)",
         ),
         Check(
             "DAQ codes over the drive",
@@ -266,10 +255,12 @@ def preflight(
             False,
             "drive.amplitude_v (larger) or amplifier.gain_v_per_v (smaller)",
         ),
-        Check("amplifier output", hi, amp.output_max_v, "V", True, "drive.amplitude_v"),
-        Check("amplifier output", lo, amp.output_min_v, "V", False, "drive.amplitude_v"),
-        Check("SPA voltage", hi, spa.max_v, "V", True, "drive.amplitude_v (limit: spa.max_v)"),
-        Check("SPA voltage", lo, spa.min_v, "V", False, "drive.amplitude_v (limit: spa.min_v)"),
+        *_volt_range(
+            "amplifier output", spa_v, (amp.output_min_v, amp.output_max_v), "drive.amplitude_v"
+        ),
+        *_volt_range(
+            "SPA voltage", spa_v, (spa.min_v, spa.max_v), "drive.amplitude_v (limit: spa.{}_v)"
+        ),
         Check(
             "peak current at the steepest edge",
             current.peak_current_a,
@@ -291,6 +282,18 @@ def preflight(
             f"{spa.capacitance_f:g} F and amplifier.rms_current_a = {amp.rms_current_a:g} A",
         ),
     ]
+
+
+def _volt_range(
+    name: str, volts: np.ndarray, range_v: tuple[float, float], advice: str
+) -> tuple[Check, Check]:
+    """The highest of ``volts`` against the top of ``range_v``, then the lowest against its
+    bottom; ``{}`` in ``advice`` reads "max", then "min"."""
+    low_v, high_v = range_v
+    return (
+        Check(name, float(volts.max()), high_v, "V", True, advice.format("max")),
+        Check(name, float(volts.min()), low_v, "V", False, advice.format("min")),
+    )
 
 
 def require_preflight(checks: list[Check]) -> None:
