@@ -10,6 +10,8 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
+from labrig.cli.run_args import add_file_and_run
+
 if TYPE_CHECKING:  # the module itself must not import h5py or numpy: `labrig --help`
     import numpy as np
 
@@ -28,14 +30,7 @@ def register(sub: Any) -> None:
         "--summary, one row per run of the file with every parameter and result. "
         "Refuses to overwrite OUT; --csv - writes to standard output.",
     )
-    parser.add_argument("file", type=Path, help="a labrig recording")
-    parser.add_argument(
-        "--run",
-        dest="run_number",
-        type=int,
-        metavar="N",
-        help="the run, numbered from 1 as `labrig inspect` lists them",
-    )
+    add_file_and_run(parser, "the run, numbered from 1 as `labrig inspect` lists them")
     parser.add_argument(
         "--summary",
         action="store_true",

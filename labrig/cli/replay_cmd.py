@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
+
+from labrig.cli.run_args import add_file_and_run
 
 
 def register(sub: Any) -> None:
@@ -15,14 +16,7 @@ def register(sub: Any) -> None:
         "bench — with the recorded physics, start state and seed (a simulated run comes back "
         "step for step), or with a physics preset — and print measured vs simulated steps.",
     )
-    p.add_argument("file", type=Path, help="a labrig recording")
-    p.add_argument(
-        "--run",
-        dest="run_number",
-        type=int,
-        default=None,
-        help="run number (labrig inspect); default: the first, and it says so",
-    )
+    add_file_and_run(p, "run number (labrig inspect); default: the first, and it says so")
     p.add_argument("--preset", default=None, help="physics preset instead of the recorded one")
     p.set_defaults(run=run_replay)
 
