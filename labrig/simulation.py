@@ -1,23 +1,31 @@
 """One simulated run of the bare physics: a drive, the rotor, and its step analysis.
 
 No devices and no noise: the drive's volts go straight to the SPA stroke. This is what
-`labrig simulate`, `labrig reproduce` and the design calculator build on.
+`labrig simulate`, `labrig reproduce`, identify, tune, study and the design calculator
+build on. Every path here runs the drive through one compiled loop, `kernels.spa_rotor`
+(SPA response, integrator and per-cycle step extraction fused): `simulate` keeps the
+trajectory, `simulate_cycles` streams the cycles in constant memory, `cycle_steps` gives
+the steps alone. All three give the same numbers as the stages run one after the other
+(`SpaResponse`, `Rotor.advance`, `analyse_cycles`: tests/sim_backend/test_fused.py).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
-from labrig.analysis import StepSummary, analyse_cycles
+from drivers.errors import ConfigError
+from labrig.analysis import CycleResult, StepSummary
 from labrig.waveforms import Waveform
 from sim_backend.physics import SPA_DELAY_SAMPLES, FrictionParams, Rotor, Trajectory, phi0_rad
 from sim_backend.physics.spa import SpaResponse
 
 Drive = Waveform  # any registered shape
 LOSS_TOLERANCE = 1e-3  # backward travel below this share of φ0 does not make a stick-slip cycle
+CHUNK_SAMPLES = 1 << 20  # drive samples per compiled call when streaming
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,22 +44,29 @@ class SimulatedRun:
 
 
 def simulate(params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) -> SimulatedRun:
-    """Drive the rotor from rest for ``cycles`` periods and analyse every cycle."""
+    """Drive the rotor from rest for ``cycles`` periods and analyse every cycle; the run's
+    volts and trajectory are kept (so at most `waveforms.MAX_SAMPLES` samples)."""
     drive_v = drive.samples(rate_hz, cycles)
-    trajectory = Rotor(params, rate_hz).advance(SpaResponse(params, rate_hz)(drive_v))
-    summary = analyse_cycles(
-        trajectory.angle_rad,
-        rate_hz,
-        period_samples=drive.period_samples(rate_hz),
-        rise_samples=round(drive.rise_s * rate_hz),
-        stuck=trajectory.stuck,
-        direction=1 if drive.direction == "forward" else -1,
-        # the SPA's turn at the end of the rise acts in the interval after that sample
-        lag_samples=math.floor(SPA_DELAY_SAMPLES),
-        # the SPA's ringing after the return drags a few nrad back: not a step loss
-        loss_tolerance_rad=LOSS_TOLERANCE * phi0_rad(params, drive.amplitude_v),
-    )
+    run = _FusedRun(params, drive, rate_hz, cycles)
+    trajectory, rows = run.advance(drive_v.size, keep=True)
+    summary = StepSummary(tuple(run.cycles(rows)), frequency_hz=rate_hz / run.period)
     return SimulatedRun(params, drive, rate_hz, drive_v, trajectory, summary)
+
+
+def simulate_cycles(
+    params: FrictionParams,
+    drive: Drive,
+    rate_hz: float,
+    cycles: int,
+    *,
+    chunk_samples: int = CHUNK_SAMPLES,
+) -> Iterator[CycleResult]:
+    """The cycles of ``simulate(params, drive, rate_hz, cycles).summary``, one by one as
+    they are computed, in memory that does not grow with the run (``chunk_samples`` drive
+    samples at a time; any chunking gives the same cycles): no cap on the run's length."""
+    run = _FusedRun(params, drive, rate_hz, cycles)
+    for rows in run.stream(chunk_samples):
+        yield from run.cycles(rows)
 
 
 def cycle_steps(params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) -> np.ndarray:
@@ -66,4 +81,84 @@ def cycle_steps(params: FrictionParams, drive: Drive, rate_hz: float, cycles: in
     float64 array of ``cycles`` values. ConfigError for a drive the rate cannot sample or
     ``cycles`` < 1; unlike `simulate`, there is no cap on the number of samples.
     """
-    return simulate(params, drive, rate_hz, cycles).summary.steps_rad
+    run = _FusedRun(params, drive, rate_hz, cycles)
+    return np.concatenate([rows[:, 0] for rows in run.stream(CHUNK_SAMPLES)])
+
+
+class _FusedRun:
+    """One drive from rest through `kernels.spa_rotor`, block by block; the drive is one
+    period of volts that the loop repeats."""
+
+    def __init__(self, params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) -> None:
+        if isinstance(cycles, bool) or not (isinstance(cycles, int) and cycles >= 1):
+            raise ConfigError(f"cycles={cycles!r} is not allowed: it must be an integer >= 1")
+        self.volts = drive.samples(rate_hz, 1)
+        self.period = drive.period_samples(rate_hz)
+        self.rise = round(drive.rise_s * rate_hz)
+        if not 1 <= self.rise < self.period:
+            raise ConfigError(
+                f"rise_s={drive.rise_s:g} s at rate_hz={rate_hz:g} is {self.rise} samples: "
+                f"the step analysis needs 1 to {self.period - 1} (a higher rate_hz)"
+            )
+        self.rate_hz = rate_hz
+        self.total = self.period * cycles
+        # the SPA's turn at the end of the rise acts in the interval after that sample
+        self.lag = math.floor(SPA_DELAY_SAMPLES)
+        self.direction = 1 if drive.direction == "forward" else -1
+        # the SPA's ringing after the return drags a few nrad back: not a step loss
+        self.loss_tolerance_rad = LOSS_TOLERANCE * phi0_rad(params, drive.amplitude_v)
+        self.spa = SpaResponse(params, rate_hz)
+        self.rotor = Rotor(params, rate_hz)
+        self.state = self.rotor.state_array()
+        # intervals done, place in the cycle, open cycle (see kernels.spa_rotor)
+        self.cycle_state = np.array([0.0, -self.lag, 0.0, 0.0, 0.0, 0.0, 0.0])
+        self.src = 0
+        self.done = 0
+        self.closed = 0
+
+    def advance(self, count: int, *, keep: bool) -> tuple[Trajectory, np.ndarray]:
+        """The next ``count`` samples: their trajectory (empty unless ``keep``) and a row
+        [step, overshoot, loss, any stuck, stuck at the rise's end] per cycle closed."""
+        from sim_backend import kernels  # numba: imported on first use
+
+        kept = count if keep else 0
+        angle, velocity, stuck = np.empty(kept), np.empty(kept), np.empty(kept, dtype=np.bool_)
+        rows = np.empty((count // self.period + 2, 5))
+        shape = (self.period, self.rise, self.direction, self.total)
+        self.src, closed, bad = kernels.spa_rotor(
+            self.volts, self.src, count, self.spa.kernel_args(), self.spa.resonance_state,
+            self.rotor.kernel_args, self.state, keep, angle, velocity, stuck,
+            shape, self.cycle_state, rows,
+        )  # fmt: skip
+        if bad >= 0:  # a waveform's volts are finite; the SPA and its faults keep them so
+            raise ConfigError(f"drive sample {self.done + bad}: SPA displacement not finite")
+        self.done += count
+        return Trajectory(angle, velocity, stuck), rows[:closed]
+
+    def stream(self, chunk_samples: int) -> Iterator[np.ndarray]:
+        """The cycle rows of the whole run, ``chunk_samples`` samples at a time."""
+        while self.done < self.total:
+            yield self.advance(min(chunk_samples, self.total - self.done), keep=False)[1]
+
+    def cycles(self, rows: np.ndarray) -> Iterator[CycleResult]:
+        """Rows as cycles, numbered on from the ones already given; the modes as
+        `analyse_cycles` decides them."""
+        for step, overshoot, loss, any_stuck, stuck_at_rise_end in rows.tolist():
+            k = self.closed
+            self.closed += 1
+            if not any_stuck:
+                mode = "slip-slip"
+            elif loss > self.loss_tolerance_rad:
+                mode = "stick-slip"
+            elif not stuck_at_rise_end:
+                mode = "stick-slip-shoot"
+            else:
+                mode = "stick-shoot"
+            yield CycleResult(
+                index=k,
+                start_s=(k * self.period + self.lag) / self.rate_hz,
+                step_rad=step,
+                overshoot_rad=overshoot,
+                loss_rad=loss,
+                mode=mode,
+            )

@@ -183,11 +183,8 @@ class SimBench:
         """Let ``ticks`` DAQ sample periods of virtual time pass through the whole chain."""
         self._inject_faults((self.tick + ticks) / self.rate_hz)
         daq_v = self.ao.take(ticks)
-        spa_v = self.amp.output(daq_v[self.ao.drive_index])
-        angle_rad = self.rotor.advance(self.spa(spa_v)).angle_rad
-        self.sensor.observe(angle_rad, self.tick)
+        self.sensor.observe(self._chain(daq_v[self.ao.drive_index]), self.tick)
         self.tick += ticks
-        self.spa_v = float(spa_v[-1]) if ticks else self.spa_v
         if self.realtime:
             ahead_s = self._wall_start_s + self.time_s - time.monotonic()
             if ahead_s > 0:
@@ -196,6 +193,47 @@ class SimBench:
                 # the bench sat idle (nobody asked for time): resume the pace from now
                 # instead of racing to catch up
                 self._wall_start_s = time.monotonic() - self.time_s
+
+    def _chain(self, daq_v: np.ndarray) -> np.ndarray:
+        """DAQ volts on the drive channel through amplifier, SPA, rotor and the sensor's
+        bandwidth, in one compiled loop (`kernels.bench_chain`: the same numbers as
+        `_AmplifierState.output`, `SpaResponse`, `Rotor.advance` and
+        `_SensorState.front_end` in turn); returns the sensing sheet's displacement [m]."""
+        from sim_backend import kernels  # numba: imported on first use
+
+        amp, spec, sensor = self.amp, self.amp.spec, self.sensor
+        amp_state = np.array([amp.slew.level, amp.low_pass.level])
+        sensor_state = np.array([sensor.low_pass.level])
+        rotor_state = self.rotor.state_array()
+        sheet_m = np.empty(daq_v.shape[0])
+        limited, bad = kernels.bench_chain(
+            np.ascontiguousarray(daq_v, dtype=np.float64),
+            (
+                spec.gain_v_per_v,
+                spec.output_min_v,
+                spec.output_max_v,
+                amp.enabled and not amp.fault,
+                amp.slew.max_step,
+                amp.low_pass.alpha,
+            ),
+            amp_state,
+            self.spa.kernel_args(),
+            self.spa.resonance_state,
+            self.rotor.kernel_args,
+            rotor_state,
+            (self.sensor_model.radius_m, sensor.low_pass.alpha),
+            sensor_state,
+            sheet_m,
+        )
+        if bad >= 0:  # the DAQ's checks let no non-finite volts through
+            raise DeviceFault(f"simulated bench: SPA displacement not finite at sample {bad}")
+        amp.slew.level, amp.low_pass.level = float(amp_state[0]), float(amp_state[1])
+        amp.slew.limited_samples += limited
+        sensor.low_pass.level = float(sensor_state[0])
+        self.rotor.take_state(rotor_state)
+        if daq_v.size:
+            self.spa_v = amp.low_pass.level
+        return sheet_m
 
     def _inject_faults(self, until_s: float) -> None:
         """Start the DAQ and amplifier faults due before ``until_s`` (to within one advance)."""
@@ -321,15 +359,20 @@ class _SensorState:
         if self.armed and self.start_tick < 0:
             self.start_tick = tick
 
-    def observe(self, angle_rad: np.ndarray, first_tick: int) -> None:
-        sheet_m = self.low_pass(self.model.radius_m * angle_rad)
+    def front_end(self, angle_rad: np.ndarray) -> np.ndarray:
+        """The sensing sheet's displacement [m] through the sensor's bandwidth."""
+        return self.low_pass(self.model.radius_m * angle_rad)
+
+    def observe(self, sheet_m: np.ndarray, first_tick: int) -> None:
+        """Sample, add noise to and quantise the sheet displacement (`front_end`'s) [m] of
+        the ticks from ``first_tick``."""
         if not self.armed or self.start_tick < 0:
             if sheet_m.size:
                 self.last_reading_m = self.model.range_m / 2 + float(sheet_m[-1])
             return
         # sample k is taken at the end of tick start_tick + k * decimation
         first_k = self.next_index
-        ticks_end = first_tick + angle_rad.size
+        ticks_end = first_tick + sheet_m.size
         last_k = (ticks_end - 1 - self.start_tick) // self.decimation
         if last_k < first_k:
             return

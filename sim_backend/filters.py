@@ -1,57 +1,16 @@
 """Stateful sample-by-sample filters of the simulated signal chain, compiled with numba.
 
 Both carry their state across blocks (a float passed in and returned), so a stream split
-into any blocks gives the same output. numba is imported on first use, not at import.
+into any blocks gives the same output. Their loops are in `sim_backend.kernels` (numba,
+imported on first use, not at import), where the simulated bench fuses them with the rest
+of its chain.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from functools import cache
-from typing import Any
 
 import numpy as np
-
-
-def _one_pole(x: Any, alpha: float, y: float, out: Any) -> float:
-    for i in range(x.shape[0]):
-        y += alpha * (x[i] - y)
-        out[i] = y
-    return y
-
-
-def _slew(x: Any, max_step: float, y: float, out: Any) -> tuple[float, int]:
-    limited = 0
-    for i in range(x.shape[0]):
-        step = x[i] - y
-        if step > max_step:
-            step = max_step
-            limited += 1
-        elif step < -max_step:
-            step = -max_step
-            limited += 1
-        y += step
-        out[i] = y
-    return y, limited
-
-
-def _biquad(x: Any, b: Any, a: Any, state: Any, out: Any) -> None:
-    # transposed direct form II; state holds the two delay values and is updated in place
-    s1, s2 = state[0], state[1]
-    for i in range(x.shape[0]):
-        y = b[0] * x[i] + s1
-        s1 = b[1] * x[i] - a[1] * y + s2
-        s2 = b[2] * x[i] - a[2] * y
-        out[i] = y
-    state[0], state[1] = s1, s2
-
-
-@cache
-def _compiled() -> tuple[Callable[..., Any], Callable[..., Any], Callable[..., Any]]:
-    from numba import njit
-
-    return njit(cache=True)(_one_pole), njit(cache=True)(_slew), njit(cache=True)(_biquad)
 
 
 class OnePoleLowPass:
@@ -63,8 +22,10 @@ class OnePoleLowPass:
         self.level = initial
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
+        from sim_backend import kernels  # numba: imported on first use
+
         out = np.empty_like(x)
-        self.level = _compiled()[0](x, self.alpha, self.level, out)
+        self.level = kernels.one_pole(x, self.alpha, self.level, out)
         return out
 
 
@@ -77,8 +38,10 @@ class SlewLimiter:
         self.limited_samples = 0
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
+        from sim_backend import kernels  # numba: imported on first use
+
         out = np.empty_like(x)
-        self.level, limited = _compiled()[1](x, self.max_step, self.level, out)
+        self.level, limited = kernels.slew(x, self.max_step, self.level, out)
         self.limited_samples += limited
         return out
 
@@ -100,6 +63,8 @@ class SecondOrderLowPass:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         x = np.ascontiguousarray(x, dtype=np.float64)
+        from sim_backend import kernels  # numba: imported on first use
+
         out = np.empty_like(x)
-        _compiled()[2](x, self.b, self.a, self.state, out)
+        kernels.biquad(x, self.b, self.a, self.state, out)
         return out

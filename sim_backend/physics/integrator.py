@@ -30,16 +30,16 @@ event is found exactly, not snapped to the sample grid:
 sgn() is not smoothed, so a stuck rotor under a holdable load with a constant drive stays
 exactly still. While stuck the rotor angle follows θ_s = x_s/R.
 
-numba is imported only when the first `Rotor` is created (the compiled kernel is cached on
-disk), so importing this module stays cheap.
+The loop is `sim_backend.kernels.advance`, one `rotor_step` per sample (the same step the
+fused loops of `labrig.simulation` and the simulated bench take); numba is imported only
+when the first `Rotor` is created (the compiled kernel is cached on disk), so importing
+this module stays cheap.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -96,114 +96,6 @@ class Trajectory:
     stick_s: np.ndarray | None = None
 
 
-def _advance_kernel(
-    x: Any,
-    dt: float,
-    inv_r: float,
-    eps_load: float,
-    eps_static: float,
-    eps_kinetic: float,
-    state: Any,
-    angle_out: Any,
-    vel_out: Any,
-    stuck_out: Any,
-    record: bool,
-    slip_t: Any,
-    stick_t: Any,
-) -> tuple[int, int, int]:
-    """Advance the rotor over the samples `x` [m]; accelerations are in rad/s² of the rotor.
-
-    eps_load = M_L/I_eff, eps_static = M_s/I_eff, eps_kinetic = M_k/I_eff. `state` is
-    [angle, velocity, slip_direction, x[k−1], x[k−2]] and is updated in place. Returns
-    (number of slip starts, number of sticks, index of the first non-finite sample or −1).
-    """
-    theta = state[0]
-    omega = state[1]
-    d = int(state[2])
-    x1 = state[3]
-    x2 = state[4]
-    inv_dt = 1.0 / dt
-    k_v = inv_dt * inv_r
-    half_dt2 = 0.5 * dt * dt
-    v0 = (x1 - x2) * k_v  # SPA angular velocity at the start of the interval
-    n_slip = 0
-    n_stick = 0
-    for j in range(x.shape[0]):
-        x0 = x[j]
-        if not abs(x0) < math.inf:
-            return n_slip, n_stick, j
-        v1 = (x0 - x1) * k_v
-        a = (v1 - v0) * inv_dt  # SPA angular acceleration on this interval
-        demand = a + eps_load  # friction/I_eff needed to move with the SPA
-        if d == 0:
-            if abs(demand) <= eps_static:
-                theta += 0.5 * (x0 - x2) * inv_r
-                omega = v1
-            else:
-                d = 1 if demand > 0.0 else -1
-                if record:
-                    slip_t[n_slip] = j * dt
-                n_slip += 1
-                eps_r = d * eps_kinetic - eps_load
-                theta += v0 * dt + eps_r * half_dt2
-                omega = v0 + eps_r * dt
-        else:
-            eps_r = d * eps_kinetic - eps_load
-            u0 = v0 - omega  # relative velocity SPA − rotor; has the sign d while slipping
-            b = a - eps_r  # its rate of change
-            if u0 * d <= 0.0:
-                t_c = 0.0
-            elif b * d < 0.0:
-                t_c = -u0 / b
-            else:
-                t_c = 2.0 * dt  # no zero crossing in this interval
-            if t_c <= dt:
-                theta_c = theta + omega * t_c + 0.5 * eps_r * t_c * t_c
-                omega_c = v0 + a * t_c
-                tau = dt - t_c
-                if abs(demand) <= eps_static:
-                    d = 0
-                    if record:
-                        stick_t[n_stick] = j * dt + t_c
-                    n_stick += 1
-                    spa_travel = 0.5 * (x0 - x2) * inv_r - (v0 * t_c + 0.5 * a * t_c * t_c)
-                    theta = theta_c + spa_travel
-                    omega = v1
-                else:
-                    d = 1 if demand > 0.0 else -1
-                    eps_r = d * eps_kinetic - eps_load
-                    theta = theta_c + omega_c * tau + 0.5 * eps_r * tau * tau
-                    omega = omega_c + eps_r * tau
-            else:
-                theta += omega * dt + eps_r * half_dt2
-                omega += eps_r * dt
-        angle_out[j] = theta
-        vel_out[j] = omega
-        stuck_out[j] = d == 0
-        x2 = x1
-        x1 = x0
-        v0 = v1
-    state[0] = theta
-    state[1] = omega
-    state[2] = d
-    state[3] = x1
-    state[4] = x2
-    return n_slip, n_stick, -1
-
-
-_compiled: Callable[..., tuple[int, int, int]] | None = None
-
-
-def _kernel() -> Callable[..., tuple[int, int, int]]:
-    """The numba-compiled kernel; numba is imported (and the disk cache read) on first use."""
-    global _compiled
-    if _compiled is None:
-        from numba import njit
-
-        _compiled = njit(cache=True, nogil=True)(_advance_kernel)
-    return _compiled
-
-
 class Rotor:
     """The friction-inertial rotor on a virtual clock of `rate_hz` drive samples per second.
 
@@ -220,10 +112,17 @@ class Rotor:
         self._rate_hz = float(rate_hz)
         self._state = state if state is not None else RotorState()
         i_eff = params.inertia_eff_kg_m2
-        self._eps_load = params.load_torque_n_m / i_eff
-        self._eps_static = params.static_torque_n_m / i_eff
-        self._eps_kinetic = params.kinetic_torque_n_m / i_eff
-        self._kernel = _kernel()
+        # what the loops take: dt, 1/R, and M_L, M_s, M_k over I_eff [rad/s²]
+        self.kernel_args = (
+            1.0 / self._rate_hz,
+            1.0 / params.radius_m,
+            params.load_torque_n_m / i_eff,
+            params.static_torque_n_m / i_eff,
+            params.kinetic_torque_n_m / i_eff,
+        )
+        from sim_backend import kernels  # numba: imported (or its cache read) on first use
+
+        self._kernel = kernels.advance
 
     @property
     def params(self) -> FrictionParams:
@@ -240,6 +139,29 @@ class Rotor:
         """The state after the last sample fed."""
         return self._state
 
+    def state_array(self) -> np.ndarray:
+        """The state as the loops carry it: [angle, velocity, slip direction, x[k−1], x[k−2]]."""
+        s = self._state
+        return np.array(
+            [
+                s.angle_rad,
+                s.velocity_rad_s,
+                float(s.slip_direction),
+                s.drive_prev_m,
+                s.drive_prev2_m,
+            ]
+        )
+
+    def take_state(self, state: np.ndarray) -> None:
+        """Carry on from ``state`` (a `state_array` a loop advanced)."""
+        self._state = RotorState(
+            angle_rad=float(state[0]),
+            velocity_rad_s=float(state[1]),
+            slip_direction=int(state[2]),
+            drive_prev_m=float(state[3]),
+            drive_prev2_m=float(state[4]),
+        )
+
     def advance(self, spa_displacement_m: np.ndarray, *, events: bool = False) -> Trajectory:
         """Integrate over the next samples of SPA displacement [m].
 
@@ -251,16 +173,7 @@ class Rotor:
         if x.ndim != 1:
             raise ConfigError(f"spa_displacement_m must be a 1-D array, got shape {x.shape}")
         n = x.shape[0]
-        s = self._state
-        state = np.array(
-            [
-                s.angle_rad,
-                s.velocity_rad_s,
-                float(s.slip_direction),
-                s.drive_prev_m,
-                s.drive_prev2_m,
-            ]
-        )
+        state = self.state_array()
         angle = np.empty(n)
         velocity = np.empty(n)
         stuck = np.empty(n, dtype=np.bool_)
@@ -268,29 +181,11 @@ class Rotor:
         slip_t = np.empty(capacity)
         stick_t = np.empty(capacity)
         n_slip, n_stick, bad = self._kernel(
-            x,
-            1.0 / self._rate_hz,
-            1.0 / self._params.radius_m,
-            self._eps_load,
-            self._eps_static,
-            self._eps_kinetic,
-            state,
-            angle,
-            velocity,
-            stuck,
-            events,
-            slip_t,
-            stick_t,
+            x, self.kernel_args, state, angle, velocity, stuck, events, slip_t, stick_t
         )
         if bad >= 0:
             raise ConfigError(f"spa_displacement_m[{bad}]={float(x[bad])!r} is not a finite number")
-        self._state = RotorState(
-            angle_rad=float(state[0]),
-            velocity_rad_s=float(state[1]),
-            slip_direction=int(state[2]),
-            drive_prev_m=float(state[3]),
-            drive_prev2_m=float(state[4]),
-        )
+        self.take_state(state)
         if not events:
             return Trajectory(angle, velocity, stuck)
         return Trajectory(angle, velocity, stuck, slip_t[:n_slip].copy(), stick_t[:n_stick].copy())

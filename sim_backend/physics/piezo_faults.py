@@ -23,8 +23,6 @@ A fault model starts at rest at its first voltage (no history: output = input th
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from functools import cache
 from typing import Any
 
 import numpy as np
@@ -33,44 +31,6 @@ from sim_backend.physics.params import FrictionParams
 
 PLAY_OPERATORS = 16  # enough that the loop's kinks (one per threshold) are each small
 CREEP_FROM_S, CREEP_DECADES = 0.1, 5  # relaxation times 0.1 s, 1 s, …, 10⁴ s
-
-
-def _kernel(
-    volts: Any,
-    thresholds: Any,
-    play: Any,
-    linear_weight: float,
-    play_weight: float,
-    creep_alpha: Any,
-    creep: Any,
-    creep_gain: float,
-    gain: float,
-    rest_v: float,
-    out: Any,
-) -> None:
-    for i in range(volts.shape[0]):
-        v = volts[i]
-        shaped = linear_weight * v
-        for j in range(thresholds.shape[0]):
-            y = play[j]
-            if y < v - thresholds[j]:
-                y = v - thresholds[j]
-            elif y > v + thresholds[j]:
-                y = v + thresholds[j]
-            play[j] = y
-            shaped += play_weight * y
-        crept = 0.0
-        for j in range(creep_alpha.shape[0]):
-            creep[j] += creep_alpha[j] * (shaped - creep[j])
-            crept += creep[j] - rest_v
-        out[i] = rest_v + gain * (shaped - rest_v + creep_gain * crept)
-
-
-@cache
-def _compiled() -> Callable[..., None]:
-    from numba import njit
-
-    return njit(cache=True, nogil=True)(_kernel)
 
 
 def play_weight_fraction(hysteresis_fraction: float) -> float:
@@ -100,13 +60,10 @@ class PiezoFaults:
         self._rest_v = float(initial_v)
         self.active = a > 0 or self._creep_gain > 0
 
-    def __call__(self, volts: np.ndarray) -> np.ndarray:
-        x = np.ascontiguousarray(volts, dtype=np.float64)
-        if not self.active:
-            return x
-        out = np.empty_like(x)
-        _compiled()(
-            x,
+    def kernel_args(self) -> tuple[Any, ...]:
+        """What `sim_backend.kernels.faults_sample` takes after the volts (the state arrays
+        among them, updated in place)."""
+        return (
             self._thresholds,
             self._play,
             self._linear,
@@ -116,6 +73,14 @@ class PiezoFaults:
             self._creep_gain,
             self._gain,
             self._rest_v,
-            out,
         )
+
+    def __call__(self, volts: np.ndarray) -> np.ndarray:
+        x = np.ascontiguousarray(volts, dtype=np.float64)
+        if not self.active:
+            return x
+        from sim_backend import kernels  # numba: imported on first use
+
+        out = np.empty_like(x)
+        kernels.faults(x, self.kernel_args(), out)
         return out

@@ -9,6 +9,8 @@ Before the resonance, the piezo's own hysteresis and creep (`piezo_faults`), off
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from sim_backend.filters import SecondOrderLowPass
@@ -43,6 +45,22 @@ class SpaResponse:
             if params.spa_resonance_hz > 0
             else None
         )
+
+    def kernel_args(self) -> tuple[Any, ...]:
+        """This SPA as `sim_backend.kernels.spa_sample` takes it: the faults'
+        `PiezoFaults.kernel_args` (None while they are off), whether the resonance is on,
+        its taps b0, b1, b2, a1, a2, and the stroke [m/V]; the resonance's state is
+        `resonance_state`."""
+        f = self._filter
+        taps = (True, *f.b, *f.a[1:]) if f is not None else (False, 0.0, 0.0, 0.0, 0.0, 0.0)
+        faults = self.faults.kernel_args() if self.faults.active else None
+        return (faults, *taps, self._m_per_v)
+
+    @property
+    def resonance_state(self) -> np.ndarray:
+        """The resonance's two delay values, which the fused loops update in place (a
+        throwaway pair without resonance)."""
+        return self._filter.state if self._filter is not None else np.zeros(2)
 
     def __call__(self, volts: np.ndarray) -> np.ndarray:
         stroke_v = self.faults(volts)
