@@ -36,6 +36,7 @@ from labrig.cli import (
     run_cmd,
     simulate_cmd,
     study_cmd,
+    tune_cmd,
     where_cmd,
 )
 
@@ -68,6 +69,7 @@ COMMANDS = (
     reproduce_cmd,
     identify_cmd,
     study_cmd,
+    tune_cmd,
     gui_cmd,
     emulate_cmd,
 )

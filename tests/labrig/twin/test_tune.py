@@ -1,0 +1,118 @@
+"""`labrig tune`: the twin's optimum drive within the rig's own preflight.
+
+Nothing here is timed (the < 30 s of the issue is bench/bench_study.py's figure).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers.ni_products import PCI_6733
+from labrig.cli.main import main
+from labrig.config import load_rig
+from labrig.plan import plan_point
+from labrig.sequence import DriveSpec, Point, RunSpec
+from labrig.twin.points import Setting, evaluate
+from labrig.twin.tune import Candidate, tune
+
+FIG10 = {"amplitude_v": 100.0, "frequency_hz": 500.0, "rise_share": 0.5}  # T1 = 1 ms
+
+
+def sweep_best(load_kg: float, cycles: int = 20) -> tuple[float, float]:
+    """Fig. 10's sweep, n = 1 ... 32, on the paper preset: (best n, its steady step)."""
+    fixed = {"load_kg": load_kg, "amplitude_v": 100.0, "frequency_hz": 500.0, "rise_s": 1e-3}
+    setting = Setting("paper", "power", tuple(fixed.items()), cycles, 1e6)
+    n = np.arange(1.0, 33.0)
+    steps = evaluate(setting, ("n",), n[:, None])["mean_step_rad"]
+    best = int(np.nanargmax(steps))
+    return float(n[best]), float(steps[best])
+
+
+def refused(config_path: Path | None, c: Candidate, load_kg: float) -> list[str]:
+    """The rig's own preflight of a candidate, as labrig check plans it."""
+    config = load_rig(config_path)
+    point = Point(0, {}, DriveSpec(c.waveform, **c.drive), {"load_kg": load_kg})
+    plan = plan_point(config, PCI_6733.ao, RunSpec(cycles=20), point, simulated=True)
+    return [str(x) for x in plan.refused]
+
+
+@pytest.mark.parametrize("load_g", [1.0, 0.0])
+def test_with_figure_10s_drive_held_it_finds_the_sweeps_best_n_and_no_smaller_step(
+    load_g: float,
+) -> None:
+    best_n, best_step = sweep_best(load_g * 1e-3)
+    t = tune(load_rig(None), load_g * 1e-3, "step", FIG10, ("power",))
+    assert t.free == ("n",)
+    assert abs(t.best.values["n"] - best_n) <= 1
+    assert t.best.step_rad >= best_step
+    assert t.runner_up is not None and t.runner_up.objective <= t.best.objective
+
+
+def test_with_the_drive_free_the_optimum_is_bound_by_the_spa_voltage(tmp_path: Path) -> None:
+    """The paper rig's SPAs take 150 V at most (spa.max_v): a larger step needs more stroke,
+    so the optimum sits at that limit and says so; a rig whose SPAs take 120 V finds its
+    optimum at 120 V. The winner passes the rig's own preflight."""
+    t = tune(load_rig(None), 1e-3, "step")
+    # V0 may pass 150 V by a hair: the preflight checks the samples, and the rise's last
+    # one falls short of T1 where the rise is no whole number of samples
+    assert 149.0 <= t.best.values["amplitude_v"] <= 151.0
+    assert any(b.startswith("SPA voltage") and "150 V" in b for b in t.binding)
+    assert refused(None, t.best, 1e-3) == []
+    assert t.best.step_rad > sweep_best(1e-3)[1]  # 150 V beats 100 V
+    rig = tmp_path / "rig.toml"
+    rig.write_text('name = "low-voltage SPAs"\n[spa]\nmax_v = 120.0\n')
+    low = tune(load_rig(rig), 1e-3, "step")
+    assert 119.0 <= low.best.values["amplitude_v"] <= 121.0
+    assert any(b.startswith("SPA voltage") and "120 V" in b for b in low.binding)
+    assert refused(rig, low.best, 1e-3) == []
+
+
+def test_velocity_is_bound_by_the_amplifiers_current_or_the_spa_voltage() -> None:
+    t = tune(load_rig(None), 0.0, "velocity")
+    assert t.best.objective == pytest.approx(t.best.step_rad * t.best.values["frequency_hz"])
+    assert t.best.values["frequency_hz"] > 500.0  # faster than Fig. 10's drive
+    assert t.binding and all(
+        b.startswith(("SPA voltage", "peak current", "RMS current", "sensor samples", "the search"))
+        for b in t.binding
+    )
+    assert refused(None, t.best, 0.0) == []
+
+
+def test_confirm_runs_both_on_the_simulated_rig_and_prints_predicted_vs_measured(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "confirm.h5"
+    held = ["--amplitude-v", "100", "--frequency-hz", "500", "--rise-share", "0.5"]
+    args = ["tune", "--load-g", "1", *held, "--waveform", "power", "--cycles", "6"]
+    assert main([*args, "--confirm", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    rows = [line for line in text.splitlines() if line.startswith("power, 100 V, 500 Hz")]
+    assert len(rows) == 2  # the winner and the runner-up
+    for row in rows:
+        predicted, measured, diff = (float(x) for x in row.split()[-4:-1])
+        # the rig's devices (amplifier bandwidth, sensor noise) against the bare physics
+        assert measured == pytest.approx(predicted, rel=0.06)
+        assert diff == pytest.approx((measured - predicted) / predicted * 100, abs=0.1)
+    from labrig.recording import open as open_recording
+
+    with open_recording(out) as rec:
+        assert [r.status for r in rec.runs] == ["complete", "complete"]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--load-g", "-1"], "0 g or more"),
+        (["--load-g", "5"], "can hold"),
+        (["--load-g", "1", "--amplitude-v", "500", "--waveform", "power"], "preflight"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(
+    capsys: pytest.CaptureFixture[str], args: list[str], message: str
+) -> None:
+    assert main(["tune", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
