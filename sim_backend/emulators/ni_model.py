@@ -837,6 +837,17 @@ class NiSystem:
                     samples_requested=samps_per_chan,
                     buffer_size=self._ai_buffer(task),
                 )
+            unread = self._acquired(task) - task.generated
+            if task.sample_mode == CONTINUOUS and unread > self._ai_buffer(task):
+                # the card went on acquiring into a full buffer and overwrote what this
+                # read would start with: -200279, and it stays so (DAQmx reads on from the
+                # current read position, which is gone)
+                raise DaqmxStatus(
+                    st.SAMPLES_NO_LONGER_AVAILABLE,
+                    name,
+                    samples_unread=unread,
+                    buffer_size=self._ai_buffer(task),
+                )
             if task.sample_mode == FINITE:
                 samps_per_chan = min(samps_per_chan, task.samps_per_chan - task.generated)
             end = task.generated + samps_per_chan

@@ -223,6 +223,29 @@ def test_a_finite_read_that_started_its_task_gives_the_card_back(card: Card) -> 
                 again.stop()
 
 
+def test_a_continuous_read_that_falls_a_buffer_behind_fails_with_200279(card: Card) -> None:
+    """NI-DAQmx Key Concepts, "Buffer Overwrite": a continuous acquisition goes on into its
+    circular buffer whether or not the program reads; samples not read in time are
+    overwritten and the next read fails with -200279 SAMPLES_NO_LONGER_AVAILABLE. At 1 kS/s
+    DAQmx's default buffer is 10,000 samples ("How Is Buffer Size Determined"): 12 s of card
+    time (a finite AO task of 12,000 samples at 1 kS/s, waited for) leave the reader behind."""
+    _, options = card
+    with nidaqmx.Task(grpc_options=options) as ai:
+        ai.ai_channels.add_ai_voltage_chan("Dev2/ai0")
+        ai.timing.cfg_samp_clk_timing(1_000.0, sample_mode=AcquisitionType.CONTINUOUS)
+        ai.start()
+        assert len(ai.read(number_of_samples_per_channel=10)) == 10  # in time: fine
+        with ao_task(options, 1_000.0, AcquisitionType.FINITE, 12_000) as ao:
+            write(ao, np.zeros(12_000))
+            ao.start()
+            ao.wait_until_done(timeout=15.0)
+            ao.stop()
+        with pytest.raises(DaqError) as behind:
+            ai.read(number_of_samples_per_channel=10)
+        assert behind.value.error_code == DAQmxErrors.SAMPLES_NO_LONGER_AVAILABLE == -200279
+        assert "overwritten" in str(behind.value)
+
+
 # ---- underflow ----------------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("onboard_only", "code"),
