@@ -34,7 +34,8 @@ class FaultPlan:
     # (sim_backend/emulators/ni_grpc.py; docs/ni-grpc-emulator.md says what each does).
     rpc_fault: str | None = None  # the RPC, as named in nidaqmx_pb2 ("WriteAnalogF64")
     rpc_fault_call: int = 1  # its n-th call fails
-    rpc_fault_kind: str = "unavailable"  # "unavailable" once | "daqmx" status once | "gone"
+    # "unavailable" once | "daqmx" status once | "gone" | "reply-lost": done, then UNAVAILABLE
+    rpc_fault_kind: str = "unavailable"
     rpc_fault_status: int = -201003  # the DAQmx code of kind "daqmx": device cannot be accessed
 
     def sensor_window(self, t_s: np.ndarray, at_s: float | None, length_s: float) -> np.ndarray:

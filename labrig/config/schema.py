@@ -205,7 +205,9 @@ class FaultsConfig:
     # one RPC of the NI gRPC emulator fails at its n-th call (see docs/ni-grpc-emulator.md)
     rpc_fault: str | None = _opt(None, doc="RPC name as in nidaqmx_pb2, e.g. WriteAnalogF64")
     rpc_fault_call: int = _opt(1, ge=1, le=2**31 - 1, doc="the n-th call of that RPC fails")
-    rpc_fault_kind: str = _opt("unavailable", choices=("unavailable", "daqmx", "gone"))
+    rpc_fault_kind: str = _opt(
+        "unavailable", choices=("unavailable", "daqmx", "gone", "reply-lost")
+    )
     rpc_fault_status: int = _opt(-201003, ge=-(2**31), le=-1, doc="DAQmx error code of kind daqmx")
 
 

@@ -281,8 +281,14 @@ class _Service:
             if "attribute_raw" in request.DESCRIPTOR.fields_by_name:
                 note["attribute"] = _enum(request, "attribute")
             try:
-                self._injected_fault(rpc, note)
-                response = impl(request, note)
+                reply_lost = self._injected_fault(rpc, note)
+                try:
+                    response = impl(request, note)
+                finally:
+                    if reply_lost:  # the card acted (or refused); the client hears neither
+                        raise _GrpcStatus.unavailable(
+                            f"faults.rpc_fault: {rpc} was done, its reply lost on the link"
+                        )
             except DaqmxStatus as status:
                 self._record(Call(rpc, **note, error_code=status.code))
                 metadata = [("ni-error", str(status.code))]
@@ -299,17 +305,20 @@ class _Service:
 
         return handle
 
-    def _injected_fault(self, rpc: str, note: dict[str, Any]) -> None:
-        """The FaultPlan's failure, before the call acts (so it has no effect at all): a
+    def _injected_fault(self, rpc: str, note: dict[str, Any]) -> bool:
+        """The FaultPlan's failure. Before the call acts (so it has no effect at all): a
         link that dropped the request (UNAVAILABLE), a card that could not be reached
         (a DAQmx error: nothing written, started, stopped or cleared), or a link gone for
-        good (this call and every later one UNAVAILABLE)."""
+        good (this call and every later one UNAVAILABLE). True: the call is to act and its
+        reply be lost (UNAVAILABLE after the card did it: "reply-lost")."""
         plan = self.faults
         with self._log_lock:
             self._arrived[rpc] += 1
             nth = self._arrived[rpc]
         if not self._gone and (rpc != plan.rpc_fault or nth != plan.rpc_fault_call):
-            return
+            return False
+        if not self._gone and plan.rpc_fault_kind == "reply-lost":
+            return True
         if self._gone or plan.rpc_fault_kind == "gone":
             self._gone = True
             raise _GrpcStatus.unavailable(f"faults.rpc_fault: the link is gone ({rpc} call {nth})")

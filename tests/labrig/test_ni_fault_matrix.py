@@ -4,9 +4,10 @@ Each case is one `labrig run` (the CLI's entry point, in this process) over the 
 emulator `labrig emulate` serves (`serve_rig`), on a backward drive that rests at 5 V at the
 DAQ (100 V at the SPAs), so that every run ends with a release to do. One RPC fails at the
 call the same run makes it without faults (a census run finds the call numbers): gRPC
-UNAVAILABLE once, a DAQmx error once, or the link gone for good from there on
-(docs/ni-grpc-emulator.md, "RPC faults"). What the DAC holds is asserted from the emulator's
-own record (`server.dac_v`, `server.dac_finite_v`), never from the driver's belief:
+UNAVAILABLE once, a DAQmx error once, the link gone for good from there on, or the call done
+on the card and its reply lost (docs/ni-grpc-emulator.md, "RPC faults"). What the DAC holds is
+asserted from the emulator's own record (`server.dac_v`, `server.dac_finite_v`), never from
+the driver's belief:
 
 - after a one-shot fault the DAC ends at 0 V and labrig says so (a retry passes the fault);
 - with the link gone it ends at 0 V, or labrig says "output level UNKNOWN" in its last line,
@@ -67,7 +68,7 @@ CASES = [
     Case("WaitUntilTaskDone", "release"),
     Case("ClearTask", "release"),
 ]
-KINDS = ["unavailable", "daqmx", "gone"]
+KINDS = ["unavailable", "daqmx", "gone", "reply-lost"]
 
 
 @dataclass
@@ -200,7 +201,7 @@ def test_a_fault_at_any_ao_rpc_ends_at_0_v_or_says_unknown(
     says_unknown = "output level UNKNOWN" in outcome.last_line
     # a level confirmed before the link went (the release could not start): held, and said
     says_held = outcome.last_line.startswith(f"outputs NOT at 0 V (holding {outcome.dac_v:g} V)")
-    if kind != "gone":  # one lost call, one DAQmx error: a retry passes it
+    if kind != "gone":  # one lost call or reply, one DAQmx error: a retry passes it
         assert outcome.dac_v == 0.0, outcome.output
         assert says_zero and "UNKNOWN" not in outcome.output, outcome.output
         assert outcome.code in (0, 1)

@@ -480,6 +480,28 @@ def test_a_daqmx_error_once_fails_the_nth_call_with_its_status() -> None:
         task.close()
 
 
+def test_a_reply_lost_on_the_link_leaves_what_the_card_did() -> None:
+    """A link can fail after the request reached the card: the server did the call, the
+    client hears UNAVAILABLE (gRPC: "the service is currently unavailable", a transient
+    condition; the request's effect is unknown to the client). So the task runs though
+    StartTask failed for the client, and a retry of the start is refused as DAQmx refuses a
+    start of a running task (-200479)."""
+    plan = FaultPlan(rpc_fault="StartTask", rpc_fault_kind="reply-lost")
+    with emulator(faults=plan) as (server, options):
+        task = ao_task(options, 10_000.0, AcquisitionType.FINITE, 100)
+        write(task, np.full(100, 3.0))
+        with pytest.raises(RpcError) as lost:
+            task.start()
+        assert lost.value.rpc_code == grpc.StatusCode.UNAVAILABLE
+        assert server.system.tasks[task.name].state == "running"
+        with pytest.raises(DaqError) as again:
+            task.start()
+        assert again.value.error_code == DAQmxErrors.CAN_NOT_PERFORM_OP_WHILE_TASK_RUNNING
+        task.wait_until_done(timeout=1.0)
+        assert server.dac_v("Dev1/ao0") == 3.0
+        task.close()
+
+
 def test_a_failed_write_wrote_nothing() -> None:
     """A DAQmx error on WriteAnalogF64 carries the count written, 0: nothing reached the
     buffer (DaqWriteError.samps_per_chan_written)."""
