@@ -22,17 +22,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtWidgets import (
     QAbstractItemView,
-    QFormLayout,
     QGridLayout,
-    QGroupBox,
     QHBoxLayout,
+    QHeaderView,
     QLabel,
     QPushButton,
     QRadioButton,
@@ -49,10 +48,21 @@ from labrig.gui.bridge import BATCH_INTERVAL_S
 from labrig.gui.fields import Bounds, NumberField
 from labrig.gui.plot_style import PALETTE, fast_curve, new_plot
 from labrig.gui.rig_session import RigSession
+from labrig.positioning.controller import Positioner
 from labrig.positioning.move import DEFAULT_HOLD_S, DEFAULT_TOLERANCE_RAD, MovePhase
 from labrig.rig import Rig
-from labrig.run_state import EndedBy, RunEvent, RunStatus, SafeStateReached, SessionEnd
+from labrig.run_state import (
+    EndedBy,
+    Notice,
+    RunEvent,
+    RunStatus,
+    SafeStateReached,
+    SessionEnd,
+)
 from labrig.where import AngleReading, AngleReference
+
+if TYPE_CHECKING:
+    from labrig.cli.move_cmd import Move
 
 ERROR_BIN_S = 1e-3  # the error is plotted as 1 ms means: 1.2 µrad of sensor noise, not 12
 NEAR_TOLERANCES = 10  # the lower plot shows ± this many tolerances around the target
@@ -90,14 +100,16 @@ class MoveDone:
     shown: dict[str, Any] | None
     end: SessionEnd | None
     failure: str | None  # why the target was not reached (`Move.failure`); None: reached
-    error: str  # a refusal at the start or a bug, one line
+    error: str = ""  # a refusal at the start or a bug, one line
+    details: str = ""  # a bug's traceback, for the log
 
 
 @dataclass(frozen=True)
 class WhereDone:
     reading: AngleReading | None
     end: SessionEnd | None
-    error: str
+    error: str = ""
+    details: str = ""
 
 
 class MoveSignals(QObject):
@@ -112,7 +124,9 @@ class MoveWatcher(RunListener):
     positioner's typed state, and its error in 1 ms bins, batched as `GuiListener` does.
     Only the first session is the move (a second is the read of where it rests)."""
 
-    def __init__(self, signals: MoveSignals, made: list[Any], reference: AngleReference) -> None:
+    def __init__(
+        self, signals: MoveSignals, made: list[Positioner], reference: AngleReference
+    ) -> None:
         self.signals, self.made, self.reference = signals, made, reference
         self.sessions = 0
         self.ends: list[SessionEnd] = []
@@ -149,15 +163,15 @@ class MoveWatcher(RunListener):
         self._flush()
         self.ends.append(end)
 
-    def _positioner(self) -> Any:
+    def _positioner(self) -> Positioner | None:
         return self.made[-1] if self.made and self.sessions == 1 else None
 
-    def _phases(self, positioner: Any) -> None:
+    def _phases(self, positioner: Positioner) -> None:
         """Every phase entered since the last look: the closed spans (their names are
         `MovePhase` values) and the one under way."""
         spans = positioner.phases
         entered = [(MovePhase(s.name), s.start_s) for s in spans]
-        current: MovePhase = positioner.phase
+        current = positioner.phase
         if not (spans and spans[-1].name == current.value):  # not closed by `finished`
             entered.append((current, spans[-1].end_s if spans else 0.0))
         for phase, at_s in entered[self._entered :]:
@@ -201,9 +215,10 @@ class _Worker:
         return not self._thread.is_alive()
 
 
-def _error_text(exc: Exception) -> str:
+def _error_text(exc: Exception) -> tuple[str, str]:
+    """One line, and a bug's traceback (a refusal needs none)."""
     text = one_line(exc) or type(exc).__name__
-    return text if isinstance(exc, LabrigError) else f"{text}\n{traceback.format_exc()}"
+    return text, "" if isinstance(exc, LabrigError) else traceback.format_exc()
 
 
 # --- the panel ---------------------------------------------------------------------------
@@ -228,11 +243,9 @@ class MovePanel(QWidget):
         self.locked = False  # a sequence is running on the rig
         self.phases_seen: list[MovePhase] = []
         self.last: MoveDone | WhereDone | None = None
-        self._target_rad = math.nan
-        self._tolerance_rad = DEFAULT_TOLERANCE_RAD
         self._t: list[np.ndarray] = []
         self._e: list[np.ndarray] = []
-        self._marks: list[pg.InfiniteLine] = []
+        self._shades: list[list[pg.LinearRegionItem]] = []  # per phase: one in each plot
 
         self.to_mode = QRadioButton("to (absolute)")
         self.by_mode = QRadioButton("by (relative)")
@@ -258,12 +271,15 @@ class MovePanel(QWidget):
         self.message.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.phase_label = QLabel("idle")
         self.phase_label.setStyleSheet("QLabel { font-size: 15pt; font-weight: bold; }")
-        self.phase_table = QTableWidget(0, 3)
-        self.phase_table.setHorizontalHeaderLabels(["phase", "from (ms)", "to (ms)"])
-        self.phase_table.verticalHeader().hide()
+        # one column per phase gone through (a move has 5 to 15): from, to
+        self.phase_table = QTableWidget(2, 0)
+        self.phase_table.setVerticalHeaderLabels(["from (ms)", "to (ms)"])
         self.phase_table.verticalHeader().setDefaultSectionSize(20)
-        self.phase_table.horizontalHeader().setStretchLastSection(True)
+        self.phase_table.horizontalHeader().setSectionResizeMode(
+            QHeaderView.ResizeMode.ResizeToContents
+        )
         self.phase_table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+        self.phase_table.setFixedHeight(86)
         self.result = QLabel("No move yet.")
         self.result.setWordWrap(True)
         self.result.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
@@ -296,42 +312,30 @@ class MovePanel(QWidget):
         self.refresh()
 
     def _lay_out(self) -> None:
-        form = QFormLayout()
-        modes = QHBoxLayout()
-        modes.addWidget(self.to_mode)
-        modes.addWidget(self.by_mode)
-        form.addRow("move", modes)
-        for field in (self.target, self.tolerance, self.hold):
-            form.addRow(f"{field.label} ({field.unit})", field)
-        form.addRow(self.limits_label)
+        fields = QGridLayout()
+        fields.addWidget(QLabel("move"), 0, 0)
+        fields.addWidget(self.to_mode, 0, 1)
+        fields.addWidget(self.by_mode, 0, 2, 1, 2)
+        for k, field in enumerate((self.target, self.tolerance, self.hold)):
+            row, column = 1 + k // 2, 2 * (k % 2)
+            fields.addWidget(QLabel(f"{field.label} ({field.unit})"), row, column)
+            fields.addWidget(field, row, column + 1)
+        fields.addWidget(self.limits_label, 2, 2, 1, 2)
         buttons = QHBoxLayout()
         for button in (self.go_button, self.stop_button, self.where_button):
             buttons.addWidget(button)
-        move_box = QGroupBox("Move")
-        box = QVBoxLayout(move_box)
-        box.addLayout(form)
-        box.addLayout(buttons)
-        box.addWidget(self.message)
-        state_box = QGroupBox("Phase")
-        state = QVBoxLayout(state_box)
-        state.addWidget(self.phase_label)
-        state.addWidget(self.phase_table)
-        result_box = QGroupBox("Result")
-        result = QVBoxLayout(result_box)
-        result.addWidget(self.result)
-        result.addWidget(self.where_label)
-        left = QVBoxLayout()
-        left.addWidget(move_box)
-        left.addWidget(state_box, 1)
-        left.addWidget(result_box)
-        plots = QVBoxLayout()
-        plots.addWidget(self.error_plot, 1)
-        plots.addWidget(self.near_plot, 1)
-        grid = QGridLayout(self)
-        grid.addLayout(left, 0, 0)
-        grid.addLayout(plots, 0, 1)
-        grid.setColumnStretch(1, 1)
-        grid.setColumnMinimumWidth(0, 300)
+        heading = QHBoxLayout()
+        heading.addWidget(self.phase_label)
+        heading.addWidget(self.message, 1)
+        layout = QVBoxLayout(self)
+        layout.addLayout(fields)
+        layout.addLayout(buttons)
+        layout.addLayout(heading)
+        layout.addWidget(self.phase_table)
+        layout.addWidget(self.error_plot, 1)
+        layout.addWidget(self.near_plot, 1)
+        layout.addWidget(self.result)
+        layout.addWidget(self.where_label)
 
     # --- state ----------------------------------------------------------------------------
 
@@ -357,7 +361,7 @@ class MovePanel(QWidget):
         if config is not None:
             low, high = AngleReference.of(config).seen_rad
             self.limits_label.setText(
-                f"soft limits {low * 1e3:.3f} … {high * 1e3:.3f} mrad (what the sensor sees)"
+                f"soft limits {low * 1e3:.6g} … {high * 1e3:.6g} mrad (the sensor's range)"
             )
 
     def _refuse(self, text: str) -> bool:
@@ -418,15 +422,15 @@ class MovePanel(QWidget):
         move.listeners.append(watcher)
 
         def task() -> None:
-            error = ""
+            error = details = ""
             try:
                 move.session(rig, worker.control)
             except Exception as exc:  # a refusal at the start, or a bug: said, never hung
-                error = _error_text(exc)
-            self.signals.finished.emit(_move_done(move, watcher, error))
+                error, details = _error_text(exc)
+            self.signals.finished.emit(_move_done(move, watcher, error, details))
 
         worker = _Worker(task)
-        self._start_plots(spec.target_rad if not by else math.nan, spec.tolerance_rad)
+        self._start_plots(spec.tolerance_rad)
         self._say(f"moving {'by' if by else 'to'} {value * 1e3:g} mrad, recording to {out}")
         self.logged.emit(f"move started: {what}, recording to {out}")
         self._begin(worker)
@@ -446,7 +450,7 @@ class MovePanel(QWidget):
         watcher = MoveWatcher(self.signals, [], reference)
 
         def task() -> None:
-            reading, end, error = None, None, ""
+            reading, end, error, details = None, None, "", ""
             try:
                 engine = run_source(rig, worker.control, sequence, source, [watcher])
                 end = engine.end
@@ -455,9 +459,9 @@ class MovePanel(QWidget):
                 else:
                     error = end.reason if end is not None else "the read did not run"
             except Exception as exc:
-                error = _error_text(exc)
+                error, details = _error_text(exc)
             end = end or (watcher.ends[-1] if watcher.ends else None)
-            self.signals.finished.emit(WhereDone(reading, end, error))
+            self.signals.finished.emit(WhereDone(reading, end, error, details))
 
         worker = _Worker(task)
         self.where_label.setText("reading where the rotor is…")
@@ -482,20 +486,20 @@ class MovePanel(QWidget):
 
     # --- what comes from the engine ---------------------------------------------------------
 
-    def _start_plots(self, target_rad: float, tolerance_rad: float) -> None:
-        self._target_rad, self._tolerance_rad = target_rad, tolerance_rad
+    def _start_plots(self, tolerance_rad: float) -> None:
         self._t, self._e = [], []
         self.phases_seen = []
-        for mark in self._marks:
-            self.error_plot.removeItem(mark)
-        self._marks = []
+        for shades in self._shades:
+            for plot, shade in zip((self.error_plot, self.near_plot), shades, strict=True):
+                plot.removeItem(shade)
+        self._shades = []
         self.error_curve.setData([], [])
         self.near_curve.setData([], [])
         tol_urad = tolerance_rad * 1e6
         for line, sign in zip(self.band, (1, -1), strict=True):
             line.setValue(sign * tol_urad)
         self.near_plot.setYRange(-NEAR_TOLERANCES * tol_urad, NEAR_TOLERANCES * tol_urad, 0)
-        self.phase_table.setRowCount(0)
+        self.phase_table.setColumnCount(0)
         self.phase_label.setText("starting")
         self.result.setText("")
 
@@ -506,23 +510,43 @@ class MovePanel(QWidget):
         self.phase_label.setStyleSheet(
             f"QLabel {{ font-size: 15pt; font-weight: bold; color: {PHASE_COLOURS[phase]}; }}"
         )
+        self._shade_to(entered.at_s)
         if phase is MovePhase.DONE:
             return
-        row = self.phase_table.rowCount()
-        if row:
-            self._cell(row - 1, 2, entered.at_s)
-        self.phase_table.insertRow(row)
-        self.phase_table.setItem(row, 0, QTableWidgetItem(phase.value))
-        self._cell(row, 1, entered.at_s)
-        mark = pg.InfiniteLine(
-            entered.at_s,
-            angle=90,
-            pen=pg.mkPen(PHASE_COLOURS[phase], width=1, style=Qt.PenStyle.DotLine),
-            label=phase.value,
-            labelOpts={"position": 0.92, "color": PHASE_COLOURS[phase], "rotateAxis": (1, 0)},
-        )
-        self.error_plot.addItem(mark)
-        self._marks.append(mark)
+        column = self.phase_table.columnCount()
+        if column:
+            self._cell(1, column - 1, entered.at_s)
+        self._add_phase(phase.value, entered.at_s)
+        newest = self.phase_table.item(0, column)
+        if newest is not None:
+            self.phase_table.scrollToItem(newest)
+        colour = pg.mkColor(PHASE_COLOURS[phase])
+        colour.setAlpha(40)
+        shades = []
+        for plot in (self.error_plot, self.near_plot):  # the phase's span, tinted
+            shade = pg.LinearRegionItem(
+                (entered.at_s, entered.at_s), movable=False, brush=colour, pen=pg.mkPen(None)
+            )
+            shade.setZValue(-10)
+            plot.addItem(shade)
+            shades.append(shade)
+        self._shades.append(shades)
+
+    def _shade_to(self, t_s: float) -> None:
+        """The phase under way reaches ``t_s`` (a phase's start is on the write front's
+        time: the sensor's samples may not have reached it yet)."""
+        if self._shades:
+            for shade in self._shades[-1]:
+                start_s = shade.getRegion()[0]
+                shade.setRegion((start_s, max(start_s, t_s)))
+
+    def _add_phase(self, name: str, start_s: float) -> None:
+        column = self.phase_table.columnCount()
+        self.phase_table.insertColumn(column)
+        header = QTableWidgetItem(name)
+        header.setForeground(pg.mkColor(PHASE_COLOURS[MovePhase(name)]))
+        self.phase_table.setHorizontalHeaderItem(column, header)
+        self._cell(0, column, start_s)
 
     def _cell(self, row: int, column: int, at_s: float) -> None:
         self.phase_table.setItem(row, column, QTableWidgetItem(f"{at_s * 1e3:.1f}"))
@@ -534,11 +558,15 @@ class MovePanel(QWidget):
         self._t, self._e = [t], [e]
         self.error_curve.setData(t, e)
         self.near_curve.setData(t, e)
+        if self.phases_seen and self.phases_seen[-1] is not MovePhase.DONE:
+            self._shade_to(float(t[-1]))
 
     def _event(self, event: RunEvent) -> None:
         if isinstance(event, SafeStateReached):
             self.safe_state.emit(event.state)
-        self.logged.emit(f"move: {event}")
+            self.logged.emit(f"move: {event.state}")
+        elif isinstance(event, Notice):
+            self.logged.emit(f"move: {'warning: ' if event.warning else ''}{event.text}")
 
     def _finished(self, done: MoveDone | WhereDone) -> None:
         worker, self.worker = self.worker, None
@@ -558,9 +586,9 @@ class MovePanel(QWidget):
 
     def _show_move(self, done: MoveDone) -> None:
         shown = done.shown
-        first, _, details = done.error.partition("\n")
-        if details:
-            self.logged.emit(details.rstrip())
+        first = done.error
+        if done.details:
+            self.logged.emit(done.details.rstrip())
         lines: list[str] = []
         if shown is not None:
             self._fill_phases(shown["phases"])
@@ -575,48 +603,49 @@ class MovePanel(QWidget):
             % (PALETTE[2] if ok else PALETTE[3])
         )
         if end is not None:
-            lines.append(f"outputs: {end.safe}")
+            lines.append(str(end.safe))
         self.result.setText("\n".join(lines) or state)
         if first:
             self._refuse(first)
         else:
-            self._say(f"{state}{': ' + why if why else ''}")
+            self._say(why)
         self.logged.emit(f"move {state}{': ' + why if why else ''}")
 
     def _fill_phases(self, phases: list[dict[str, Any]]) -> None:
         """The phases as the record holds them (the live table had their starts)."""
-        self.phase_table.setRowCount(len(phases))
-        for row, p in enumerate(phases):
-            self.phase_table.setItem(row, 0, QTableWidgetItem(p["name"]))
-            self._cell(row, 1, p["start_s"])
-            self._cell(row, 2, p["end_s"])
+        self.phase_table.setColumnCount(0)
+        for column, p in enumerate(phases):
+            self._add_phase(p["name"], p["start_s"])
+            self._cell(1, column, p["end_s"])
 
     def _show_where(self, done: WhereDone) -> None:
         r = done.reading
+        if done.details:
+            self.logged.emit(done.details.rstrip())
         if r is None:
-            first = done.error.partition("\n")[0]
-            self.where_label.setText(f"where: not read: {first}")
-            self.logged.emit(f"where: not read: {first}")
+            self.where_label.setText(f"where: not read: {done.error}")
+            self.logged.emit(f"where: not read: {done.error}")
             return
         text = (
             f"where: {r.angle_rad * 1e3:.6f} mrad ± {r.uncertainty_rad * 1e6:.3f} µrad "
-            f"({r.samples} samples over {(r.to_s - r.from_s) * 1e3:g} ms, outputs at 0 V)"
+            f"({r.samples} samples over {(r.to_s - r.from_s) * 1e3:g} ms)"
         )
         self.where_label.setText(text)
         self.logged.emit(text)
 
 
-def _move_done(move: Any, watcher: MoveWatcher, error: str) -> MoveDone:
+def _move_done(move: Move, watcher: MoveWatcher, error: str, details: str) -> MoveDone:
     """`labrig move --json`'s object for the move (`as_json`), its end, why it fell short."""
     from labrig.cli.move_cmd import as_json
 
     end = move.engine.end if move.engine is not None else None
     end = end or (watcher.ends[0] if watcher.ends else None)
     if end is None or not move.made:
-        return MoveDone(None, end, None, error)
+        return MoveDone(None, end, None, error, details)
     ran = SimpleNamespace(end=end, safe=(watcher.ends or [end])[-1].safe)
     shown = as_json(move.out, move, move.made[-1].outcome(), ran)
-    return MoveDone(shown, end, move.failure() if move.engine is not None else None, error)
+    failure = move.failure() if move.engine is not None else None
+    return MoveDone(shown, end, failure, error, details)
 
 
 def _result_lines(shown: dict[str, Any]) -> list[str]:
@@ -634,7 +663,9 @@ def _result_lines(shown: dict[str, Any]) -> list[str]:
         if parked
         else "not parked",
         f"held error {urad(shown['held_error_rad'])} µrad, settled in "
-        f"{shown['settle_s'] * 1e3:.1f} ms, {shown['steps']} steps",
+        f"{shown['settle_s'] * 1e3:.1f} ms, {shown['steps']} steps"
+        if math.isfinite(shown["settle_s"])
+        else f"not settled, {shown['steps']} steps",
         f"{shown['end_state']}: recorded in {shown['file']} ({shown['run']})",
     ]
     rest = shown["rest"]

@@ -110,8 +110,9 @@ def test_a_move_from_the_panel_reaches_the_target_and_shows_its_phases_and_error
     seen = panel.phases_seen
     assert seen[0] is MovePhase.LOCATE and seen[-1] is MovePhase.DONE
     assert in_order(seen, [MovePhase.COARSE, MovePhase.FINE, MovePhase.HOLD, MovePhase.PARK])
-    items = [panel.phase_table.item(r, 0) for r in range(panel.phase_table.rowCount())]
-    rows = [item.text() if item is not None else "" for item in items]
+    table = panel.phase_table
+    headers = [table.horizontalHeaderItem(c) for c in range(table.columnCount())]
+    rows = [item.text() if item is not None else "" for item in headers]
     assert rows == [p["name"] for p in shown["phases"]]
     assert [p.value for p in seen[:-1]] == rows
     # the final error as the panel says it, and where it is recorded
@@ -208,3 +209,20 @@ def test_where_shows_the_angle_without_energising(
     )
     assert outputs["enable"] == 0  # a read at 0 V: the amplifier stays disabled
     assert done.end is not None and done.end.safe.at_zero
+
+
+def test_a_relative_move_goes_by_the_distance_from_where_the_rotor_was(
+    qtbot: QtBot, panel: MovePanel
+) -> None:
+    before = finished(qtbot, panel, lambda: click(qtbot, panel.where_button))
+    assert isinstance(before, WhereDone) and before.reading is not None
+    panel.by_mode.setChecked(True)
+    type_into(qtbot, panel.target, "-0.3")  # mrad: backward, within the SPA's stroke or so
+    done = finished(qtbot, panel, lambda: click(qtbot, panel.go_button))
+    assert isinstance(done, MoveDone) and done.shown is not None and done.failure is None
+    shown = done.shown
+    # the target is where the locate phase found the rotor, less 0.3 mrad
+    assert shown["target_rad"] == pytest.approx(before.reading.angle_rad - 0.3e-3, abs=2e-6)
+    assert abs(shown["final_error_rad"]) <= TOLERANCE_RAD
+    _, error_urad = panel.error_curve.getData()
+    assert error_urad[0] == pytest.approx(-300.0, abs=5.0)  # target − angle, at the start
