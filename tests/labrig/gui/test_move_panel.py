@@ -226,3 +226,51 @@ def test_a_relative_move_goes_by_the_distance_from_where_the_rotor_was(
     assert abs(shown["final_error_rad"]) <= TOLERANCE_RAD
     _, error_urad = panel.error_curve.getData()
     assert error_urad[0] == pytest.approx(-300.0, abs=5.0)  # target − angle, at the start
+
+
+def test_a_drive_the_preflight_refuses_is_said_in_one_line_with_no_output(
+    qtbot: QtBot, make_window: Callable[..., MainWindow], tmp_path: Path, outputs: dict[str, int]
+) -> None:
+    # the move's stick-slip cycle is the default drive (100 V at the SPA): a rig whose SPAs
+    # take 60 V at most refuses it in the engine's preflight, before any output
+    rig = tmp_path / "low-spa.toml"
+    text = (ROOT / "configs" / "sim.toml").read_text(encoding="utf-8")
+    rig.write_text(text.replace("max_v = 150.0", "max_v = 60.0"), encoding="utf-8")
+    window = make_window(rig)
+    panel = window.move_panel
+    type_into(qtbot, panel.target, "1")
+    done = finished(qtbot, panel, lambda: click(qtbot, panel.go_button))
+    assert isinstance(done, MoveDone) and done.shown is None and done.details == ""
+    assert "preflight refused" in done.error and "spa.max_v" in done.error
+    assert panel.message.text() == done.error and "\n" not in done.error
+    assert outputs == {"enable": 0, "start": 0}
+    assert not list(window.output_dir.glob("*.h5"))
+    assert window.rig_panel.output_state is Output.SAFE and not window.running
+
+
+def test_closing_the_window_mid_move_stops_it_at_the_safe_state_first(
+    qtbot: QtBot, panel: MovePanel
+) -> None:
+    window = window_of(panel)
+    asked = threading.Event()
+
+    def hold_in_coarse(entered: PhaseEntered) -> None:  # on the engine's thread
+        if entered.phase is MovePhase.COARSE:
+            asked.wait(RUN_TIMEOUT_MS / 1000)
+
+    panel.signals.phase.connect(hold_in_coarse, Qt.ConnectionType.DirectConnection)
+    type_into(qtbot, panel.target, "20")
+    with (
+        qtbot.waitSignal(window.closed, timeout=RUN_TIMEOUT_MS),
+        qtbot.waitSignal(panel.done, timeout=RUN_TIMEOUT_MS) as blocker,
+    ):
+        click(qtbot, panel.go_button)
+        qtbot.waitUntil(lambda: panel.phase_label.text() == "coarse", timeout=RUN_TIMEOUT_MS)
+        window.close()  # the fixture confirms; the window waits for the safe state
+        assert window.isVisible() and panel.busy
+        asked.set()
+    done = blocker.args[0]
+    assert isinstance(done, MoveDone) and done.end is not None
+    assert (done.end.status, done.end.ended_by) == (RunStatus.ABORTED, EndedBy.GUI_CLOSE)
+    assert done.end.safe.at_zero
+    assert not window.session.connected  # the rig released once the move had stopped
