@@ -545,7 +545,16 @@ class NI6733Output(AnalogOutput):
             self._unraised = None
 
     def _close_quietly(self, task: Any) -> None:
-        # Nothing more can be done for a task the server or the driver has lost.
+        # A finished task keeps the card reserved until it is stopped (NI-DAQmx's task state
+        # model), and nidaqmx forgets a task whose clear failed: stop it first, a lost call
+        # retried, so that a failed clear leaves nothing reserved (every later task on the
+        # card would fail to start with -50103). Nothing more can be done for a task the
+        # server or the driver has lost.
+        for delay_s in _RETRY_DELAYS_S:
+            time.sleep(delay_s)
+            with contextlib.suppress(self._ni.errors.Error):
+                task.stop()
+                break
         with contextlib.suppress(self._ni.errors.Error):
             task.close()
 

@@ -531,6 +531,22 @@ def test_the_level_spans_a_running_task_and_is_exact_once_its_count_is_read(
     )  # the 200th sample out; the emulator's own record agrees
 
 
+def test_a_clear_that_fails_once_leaves_the_card_free_for_the_next_drive(tmp_path: Path) -> None:
+    """A finished task keeps its card reserved until it is stopped ("Running to Committed
+    State", NI-DAQmx Key Concepts), and nidaqmx drops a task whose clear failed. So the
+    release's task is stopped before its clear: a clear lost once leaves no task holding
+    Dev1, and the next drive starts (else every later start: -50103, resource reserved)."""
+    with faulty("ClearTask", kind="daqmx") as server:
+        ao = NI6733Output("Dev1", grpc_target=server.target, state_dir=tmp_path)
+        drive_to(ao, server, 5.0)
+        ao.drive_idle(max_slew_v_per_s=2.5e5)  # its ramp task's clear fails
+        assert server.calls("ClearTask")[0].error_code == -201003
+        assert ao.held_levels["ao0"] == HeldLevel.exactly(0.0) and server.dac_v("Dev1/ao0") == 0.0
+        drive_to(ao, server, 3.0)
+        ao.close()
+        assert server.dac_v("Dev1/ao0") == 0.0
+
+
 def test_a_count_that_cannot_be_read_keeps_the_task_and_a_later_read_learns_the_level() -> None:
     """Bug 1: a failed read after stop must not leave the driver believing 0 V."""
     with faulty("GetWriteAttributeUInt64") as server:
