@@ -80,6 +80,8 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         _check_plot(study, args.plot)
     bar = Bar(sys.stderr)
     with cluster_client(args.scheduler, args.workers, processes=not args.threads) as client:
+        if link := getattr(client, "dashboard_link", None):
+            bar.say(f"study: Dask dashboard at {link}\n")
         final = run_study(study, out, client, bar.update)
     bar.finish()
     rate = final.computed / final.elapsed_s if final.elapsed_s > 0 else 0.0
@@ -133,6 +135,9 @@ class Bar:
         elif p.elapsed_s - self.last_line_s >= LINE_EVERY_S or left == 0:
             self.last_line_s = p.elapsed_s
             self._write(f"study: {text}\n")
+
+    def say(self, text: str) -> None:
+        self._write(text)
 
     def finish(self) -> None:
         if self.tty:

@@ -1,8 +1,9 @@
 """Points of the twin evaluated in batches: physics and drive values in, the steady step out.
 
 `evaluate` is the unit of work a study sends to a Dask worker and the objective `tune`
-maximises: the bare physics of `labrig.simulation` (no devices, no noise), one point at a
-time inside one call, so a batch of thousands costs one task.
+maximises: the bare physics of `labrig.simulation` (no devices, no noise; its fused loop,
+`simulate_cycles`, which keeps no trajectory), one point at a time inside one call, so a
+batch of thousands costs one task.
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ def evaluate(setting: Setting, names: tuple[str, ...], values: np.ndarray) -> di
     status, never an error: a design may well reach past what the model describes."""
     from labrig.config.resolve import physics_params
     from labrig.sequence import DriveSpec
-    from labrig.simulation import simulate
+    from labrig.simulation import simulate_cycles
 
     rows = values.shape[0]
     out: dict[str, Any] = {r: np.full(rows, np.nan) for r in RESULT_NAMES}
@@ -107,11 +108,11 @@ def evaluate(setting: Setting, names: tuple[str, ...], values: np.ndarray) -> di
         try:
             given = {k: v for k, v in point.items() if k in drive_keys}
             drive = DriveSpec(setting.waveform, **given).build()
-            run = simulate(params, drive, setting.rate_hz, setting.cycles)
+            cycles = list(simulate_cycles(params, drive, setting.rate_hz, setting.cycles))
         except ConfigError:
             out[STATUS][i] = STATUS_DRIVE
             continue
-        steady = run.summary.cycles[1:]  # the first starts from rest
+        steady = cycles[1:]  # the first starts from rest
         steps = np.array([c.step_rad for c in steady])
         out["mean_step_rad"][i] = steps.mean()
         out["std_step_rad"][i] = steps.std()

@@ -127,7 +127,7 @@ def cluster_client(
             n_workers=count,
             threads_per_worker=1,
             processes=processes,
-            dashboard_address=None,
+            dashboard_address=":0",  # a free port: never another cluster's 8787
             silence_logs=logging.ERROR,
         ) as cluster,
         Client(cluster) as client,
