@@ -92,25 +92,23 @@ class StudyWriter:
         self.path = path
         self._lock = _take_lock(path)
         try:
+            # read-only first: the flags are cleared only on a study file of this study (a
+            # recording being written elsewhere is never touched)
+            with read_results(path) as data:
+                recorded = data.file[f"{ENTRY}/{TEXT}"][()].decode()
+            if recorded != study.text:
+                raise ConfigError(
+                    f"{path}: recorded from another study (its study text differs): resume "
+                    "it with the study it was made with, or write to a new file"
+                )
             _clear_dead_writer(path)
             self._file = _open_swmr(path)
-            self._check(study)
             data = self._file[PATH]
             self._columns = {name: data[name] for name in data}
             self.done = np.asarray(self._columns[DONE][()], dtype=bool)
         except BaseException:
             self._release()
             raise
-
-    def _check(self, study: Study) -> None:
-        if self._file.attrs.get("labrig_format") != FORMAT_NAME:
-            raise ConfigError(f"{self.path}: not a labrig study file")
-        recorded = self._file[f"{ENTRY}/{TEXT}"][()].decode()
-        if recorded != study.text:
-            raise ConfigError(
-                f"{self.path}: recorded from another study (its study text differs): resume "
-                "it with the study it was made with, or write to a new file"
-            )
 
     def write(self, rows: np.ndarray, columns: dict[str, np.ndarray]) -> None:
         """Rows ``rows`` (increasing indices) with their columns, then their done flags."""

@@ -12,6 +12,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -162,6 +163,13 @@ def test_a_file_of_another_study_or_being_written_is_refused(tmp_path: Path) -> 
     other = load_study(write(tmp_path, GRID.replace("cycles = 3", "cycles = 4"), "o.toml"))
     with pytest.raises(Exception, match="recorded from another study"):
         StudyWriter(out, other)
+    plain = tmp_path / "plain.h5"
+    with h5py.File(plain, "w", libver="v110") as f:
+        f["x"] = 1
+    before = plain.read_bytes()
+    with pytest.raises(Exception, match="not a labrig study file"):
+        StudyWriter(plain, study)
+    assert plain.read_bytes() == before  # not written to, flags and all
     writer = StudyWriter(out, study)
     try:
         with pytest.raises(Exception, match="another labrig study is writing"):
