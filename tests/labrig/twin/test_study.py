@@ -212,3 +212,26 @@ def test_the_cli_runs_a_study_and_draws_its_heat_map(
     with read_results(out) as data:
         assert m.cells[2, 0] == data["mean_step_rad"][2]  # n = 16, 0 g
     assert np.isnan(m.cells[:, 2]).all()  # 3 g: refused, no cell
+
+
+def test_an_interrupted_study_closes_its_cluster_and_its_file(tmp_path: Path) -> None:
+    """Ctrl-C mid-study (KeyboardInterrupt from the progress callback, where the client
+    waits): the cluster it started is closed, the file released with its done rows kept."""
+    study = load_study(write(tmp_path, GRID))
+    out = tmp_path / "s.h5"
+    clients = []
+
+    def interrupt(p: object) -> None:
+        if getattr(p, "done", 0) >= 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt), cluster_client(None, 1, processes=False) as client:
+        clients.append(client)
+        run_study(study, out, client, interrupt)
+    assert clients[0].status == "closed"
+    assert clients[0].cluster.status.name == "closed"
+    writer = StudyWriter(out, study)  # the lock was released
+    try:
+        assert 2 <= int(writer.done.sum()) < 9
+    finally:
+        writer.close()
