@@ -141,19 +141,25 @@ class Engine:
         source: SourceFactory | None = None,
         zero_sensor: bool = True,
         energise: bool = True,
+        plans: Sequence[PointPlan] | None = None,
     ) -> None:
         """``source``: each run's `DriveSource`, made from its plan (default: the open-loop
         drive of the sequence, `OpenLoopSource`, its cycles analysed). ``zero_sensor``: the
         sensor reads 0 where the session starts (open-loop sequences); False keeps its
         absolute reading, the reference of a move (``sensor.zero_m``). ``energise`` False:
         the amplifier stays disabled (a read of the rotor at rest, outputs at 0 V: after an
-        abort nothing may energise the SPAs again)."""
+        abort nothing may energise the SPAs again). ``plans``: the plan of every point of
+        ``sequence``, made already by `plan_point` with this rig's output limits (the GUI's
+        check): preflighted here, not planned again."""
         self.rig, self.sequence = rig, sequence
         self.source, self.zero_sensor, self.energise = source, zero_sensor, energise
         self.listeners = list(listeners)
         self.control = control or RunControl()
         self.ask_operator = ask_operator
-        self.plans = [self._plan(p) for p in sequence.points()]  # refuses before any output
+        points = sequence.points()
+        given = plans if plans is not None else [None] * len(points)
+        # refuses before any output
+        self.plans = [self._plan(p, plan) for p, plan in zip(points, given, strict=True)]
         self.results: list[PointResult] = []  # of the runs done, as `run` goes
         self.end: SessionEnd | None = None  # how the session ended, once `run` is done
         self._mechanics: dict[str, float] = {}
@@ -163,16 +169,20 @@ class Engine:
 
     # --- planning: everything that can be refused is refused here ---------------------
 
-    def _plan(self, point: Point) -> PointPlan:
+    def _plan(self, point: Point, plan: PointPlan | None) -> PointPlan:
+        """``point`` planned (or its ``plan``, made already), preflighted."""
         where = f"{self.sequence.path}: sequence point {point.index} {point.swept}"
+        if plan is not None and (plan.point != point or plan.limits != self.rig.output.limits):
+            raise ValueError(f"{where}: the plan given is of another point or output")
         try:
-            plan = plan_point(
-                self.rig.config,
-                self.rig.output.limits,
-                self.sequence.run,
-                point,
-                simulated=self.rig.simulated is not None,
-            )
+            if plan is None:
+                plan = plan_point(
+                    self.rig.config,
+                    self.rig.output.limits,
+                    self.sequence.run,
+                    point,
+                    simulated=self.rig.simulated is not None,
+                )
             plan.require_preflight()
         except LabrigError as exc:
             raise type(exc)(f"{where}: {exc}") from None

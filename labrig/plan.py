@@ -3,7 +3,9 @@
 Build the waveform → sample one period → the rig's preflight → the cycle timing the
 analysis reads the steps by. The run engine plans every point with it before the first
 output (and refuses the session on the first violated limit); the GUI's drive check and
-`labrig check` plan with it too, so they accept and refuse exactly what a run would.
+`labrig check` plan with it too, so they accept and refuse exactly what a run would. A GUI
+run hands the plans its check made to the engine, which preflights them again (a point is
+planned once per run).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ class PointPlan:
     drive_daq_v: np.ndarray  # the same period, volts at the DAQ (the amplifier's gain taken)
     timing: CycleTiming
     checks: tuple[Check, ...]  # the preflight's verdicts (without DEVICE_CHECKS: no limits)
+    limits: OutputLimits | None  # the output's limits the checks were made with
     physics: dict[str, float | int]  # every physics parameter (simulated rigs), SI, recorded
     seed: int | None
     params: FrictionParams | None = None  # the same physics, as the simulated bench takes it
@@ -114,6 +117,7 @@ def plan_point(
         drive_daq_v=spa_v / config.amplifier.gain_v_per_v,
         timing=timing,
         checks=(*checks, *measurement_checks(config, timing)),  # the sensor must see it too
+        limits=limits,
         physics=physics,
         seed=config.sim.seed if simulated else None,
         params=params,

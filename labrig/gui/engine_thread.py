@@ -1,9 +1,10 @@
 """One run of a sequence off the GUI thread: the same Engine and recorder as `labrig run`.
 
-Everything that can refuse (the engine's planning and preflight, the recorder refusing an
-existing file) happens in the constructor, on the GUI thread, before any volt is output;
-only `Engine.run` runs on the worker thread. `finished` is emitted from that thread, so
-it reaches the GUI as a queued signal after the last batch of data.
+Everything that can refuse (the engine's preflight of the plans the window's check made,
+the recorder refusing an existing file) happens in the constructor, on the GUI thread,
+before any volt is output; only `Engine.run` runs on the worker thread. `finished` is
+emitted from that thread, so it reaches the GUI as a queued signal after the last batch of
+data.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from PySide6.QtCore import QObject, Signal
 from drivers.errors import LabrigError, one_line
 from labrig.engine import Engine, PointResult, RunControl
 from labrig.gui.bridge import GuiListener, OperatorAsker, RunSignals
+from labrig.plan import PointPlan
 from labrig.rig import Rig
 from labrig.run_record import RecordingListener
 from labrig.run_state import RunStatus, SafeState, SessionEnd, end_text
@@ -55,18 +57,27 @@ class RunWorker(QObject):
     finished = Signal(object)  # RunOutcome
 
     def __init__(
-        self, rig: Rig, sequence: Sequence, path: Path, signals: RunSignals, operator: str = ""
+        self,
+        rig: Rig,
+        sequence: Sequence,
+        plans: list[PointPlan],
+        path: Path,
+        signals: RunSignals,
+        operator: str = "",
     ) -> None:
+        """``plans``: every point of ``sequence`` planned on ``rig`` (`drive_check.plan_sequence`
+        with its output's limits), run as they are."""
         super().__init__()
         self.path = path
         self.control = RunControl()
         self.listener = GuiListener(signals)
-        self.engine = Engine(  # plans every point; LimitError/ConfigError before any output
+        self.engine = Engine(  # preflights every plan; LimitError before any output
             rig,
             sequence,
             listeners=[self.listener],
             control=self.control,
             ask_operator=OperatorAsker(signals, self.control),
+            plans=plans,
         )
         path.parent.mkdir(parents=True, exist_ok=True)
         self.recording = RecordingListener(path, sequence, operator=operator)

@@ -488,9 +488,9 @@ class MainWindow(QMainWindow):
         rig = self.session.rig
         assert rig is not None
         path = output_path_for(self.output_dir, self.opened[0] if self.opened else None)
+        sequence = self.sequence  # and its plans, as recheck made them: planned once a run
         try:
-            sequence = self._compile()
-            worker = RunWorker(rig, sequence, path, self.signals, self.operator)
+            worker = RunWorker(rig, sequence, self.plans, path, self.signals, self.operator)
         except LabrigError as exc:  # the engine's own preflight, or the file
             self.log(f"not started: {one_line(exc)}")
             return False
