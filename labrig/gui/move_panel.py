@@ -90,6 +90,7 @@ class PhaseEntered:
 class ErrorChunk:
     time_s: np.ndarray  # the middle of each 1 ms bin, on the move's drive timebase
     error_rad: np.ndarray  # target − the bin's mean angle; NaN where no valid sample
+    spa_v: float  # the level written last, at the SPA (the write front: ahead of the output)
 
 
 @dataclass(frozen=True)
@@ -134,9 +135,16 @@ class MoveWatcher(RunListener):
         self._t: list[np.ndarray] = []
         self._e: list[np.ndarray] = []
         self._last_emit_s = 0.0
+        self._gain_v_per_v = 1.0
+        self._spa_v = self._spa_said_v = 0.0
 
     def session_started(self, plans: Any, rig: Rig) -> None:
         self.sessions += 1
+        self._gain_v_per_v = rig.config.amplifier.gain_v_per_v
+
+    def drive_written(self, samples_daq_v: np.ndarray) -> None:
+        if self.sessions == 1 and samples_daq_v.size:
+            self._spa_v = float(np.atleast_2d(samples_daq_v)[0, -1]) * self._gain_v_per_v
 
     def sensor_block(self, block: SampleBlock) -> None:
         positioner = self._positioner()
@@ -194,10 +202,10 @@ class MoveWatcher(RunListener):
 
     def _flush(self) -> None:
         self._last_emit_s = time.monotonic()
-        if self._t:
-            chunk = ErrorChunk(np.concatenate(self._t), np.concatenate(self._e))
-            self._t, self._e = [], []
-            self.signals.errors.emit(chunk)
+        if self._t or self._spa_v != self._spa_said_v:
+            t, e = (np.concatenate(a) if a else np.zeros(0) for a in (self._t, self._e))
+            self._t, self._e, self._spa_said_v = [], [], self._spa_v
+            self.signals.errors.emit(ErrorChunk(t, e, self._spa_v))
 
 
 class _Worker:
@@ -271,6 +279,10 @@ class MovePanel(QWidget):
         self.message.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.phase_label = QLabel("idle")
         self.phase_label.setStyleSheet("QLabel { font-size: 15pt; font-weight: bold; }")
+        self.spa_label = QLabel("")
+        self.spa_label.setToolTip(
+            "The SPA level written last (the write front, a write-ahead ahead of the output)"
+        )
         # one column per phase gone through (a move has 5 to 15): from, to
         self.phase_table = QTableWidget(2, 0)
         self.phase_table.setVerticalHeaderLabels(["from (ms)", "to (ms)"])
@@ -327,6 +339,7 @@ class MovePanel(QWidget):
         heading = QHBoxLayout()
         heading.addWidget(self.phase_label)
         heading.addWidget(self.message, 1)
+        heading.addWidget(self.spa_label)
         layout = QVBoxLayout(self)
         layout.addLayout(fields)
         layout.addLayout(buttons)
@@ -488,6 +501,7 @@ class MovePanel(QWidget):
 
     def _start_plots(self, tolerance_rad: float) -> None:
         self._t, self._e = [], []
+        self.spa_label.setText("")
         self.phases_seen = []
         for shades in self._shades:
             for plot, shade in zip((self.error_plot, self.near_plot), shades, strict=True):
@@ -552,6 +566,9 @@ class MovePanel(QWidget):
         self.phase_table.setItem(row, column, QTableWidgetItem(f"{at_s * 1e3:.1f}"))
 
     def _errors(self, chunk: ErrorChunk) -> None:
+        self.spa_label.setText(f"SPA {chunk.spa_v:.1f} V")
+        if not chunk.time_s.size:
+            return
         self._t.append(chunk.time_s)
         self._e.append(chunk.error_rad * 1e6)
         t, e = np.concatenate(self._t), np.concatenate(self._e)

@@ -120,6 +120,7 @@ def test_a_move_from_the_panel_reaches_the_target_and_shows_its_phases_and_error
     assert f"final error {shown['final_error_rad'] * 1e6:+.3f} ±" in text
     assert shown["file"] in text and shown["run"] == "session_0001/run_0001"
     assert panel.phase_label.text() == "complete"
+    assert panel.spa_label.text() == "SPA 0.0 V"  # parked: the SPA released to 0 V
     # the live error plot: target − angle, from the whole distance at the start to within
     # the tolerance at the end (1 ms means: ~1.2 µrad of noise each)
     t, error_urad = panel.error_curve.getData()
