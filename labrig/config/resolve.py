@@ -122,6 +122,10 @@ def physics_params(preset: str, overrides: Mapping[str, float]) -> FrictionParam
     """The named physics preset with ``overrides`` applied, validated; `ConfigError` if not."""
     from sim_backend.physics.params import PRESETS, FrictionParams
 
+    if preset.endswith(".toml"):  # a preset file, e.g. `labrig identify --out`'s
+        from labrig.twin.preset import read_physics
+
+        preset, overrides = "paper", {**read_physics(preset), **overrides}
     if preset not in PRESETS:
         raise ConfigError(
             f"preset {preset!r} is unknown; {did_you_mean(preset, PRESETS, repr)}"

@@ -1,0 +1,323 @@
+"""`labrig identify`: fit the friction-inertial physics to recorded runs (issue 17).
+
+The model is the simulated bench's own chain (PHYSICS.md): the drive of each run, quantised by
+the PCI-6733 and shaped by the amplifier (gain, current-limited slew, bandwidth) as the rig
+config the recording holds says, then the SPA response and the stick/slip integrator of
+`sim_backend.physics`. The bare physics without the DAQ and amplifier is 3-11 % off the bench
+at 1-1.5 g (the DAQ's code steps are acceleration spikes the low critical acceleration of a
+loaded rotor does not survive), so the chain is not optional. The volts at the SPA do not
+depend on the fitted parameters: they are built once per run.
+
+What is fitted (PHYSICS.md, "What the data can tell"): friction enters only as torques, so the
+parameters are M_s = N_c·F·f_s·R and M_k = N_c·F·f_d·R (at the rig's preload F), the rotor's
+inertia I (I_eff = I + m·r_L² with the known hung mass) and the SPA stroke S0. f_s and f_d are
+reported only with N_c, F, R taken as known; those, the load arm and the SPA's resonance are
+held at the rig's values and marked not identified. With every run at 0 g the steps scale
+with M/I: the fit then holds I and reports only M_s/I and M_k/I.
+
+Why scipy's `least_squares` and not lmfit: one fewer dependency (scipy is there anyway), and
+its Jacobian at the optimum gives the covariance directly, cov = (JᵀJ)⁻¹·s², s² the residual
+variance χ²/(N−p).
+
+The staircase: a stuck rotor can break free only at a sample-interval start, so in
+stick-slip-shoot mode the step is a staircase in M_s (one stair ~ (n−2)·dt/T4 ≈ 1-2 % of M_s).
+least_squares' default finite-difference step (√eps relative) sees a zero derivative there
+and leaves M_s where it started; see `DIFF_STEP` for what was measured.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from drivers.errors import ConfigError
+
+if TYPE_CHECKING:
+    from labrig.config.schema import RigConfig
+    from labrig.recording.reader import Run
+    from labrig.waveforms import Waveform
+    from sim_backend.bench import SimBench
+    from sim_backend.physics import FrictionParams
+
+MODEL_CYCLES = 2  # every cycle starts from rest after the pause: two show it repeats
+# A measured mean step is known no better than this share of it in the model: the staircase
+# (a stair is ~0.1-0.5 % of the step) and the sample grid's one-sample timing.
+MODEL_FLOOR = 1e-3
+# Relative finite-difference step of the Jacobian, in the log parameters: it spans a few
+# stairs (bench/bench_identify.py --strategies, docs/twin.md: sqrt(eps) and 1e-3 stall).
+DIFF_STEP = 2e-2
+# The fit starts from the rig's values with the static torque and the inertia scaled so (the
+# staircase leaves local minima along the soft direction M/I = const), and each start's
+# least squares is begun again while that lowers chi2 by over RESTART_GAIN: a stair collapses
+# the trust region (scipy ends on `xtol`), a restart gives it back its full size.
+START_SCALES = {"static_torque_n_m": (0.9, 1.0, 1.1), "inertia_kg_m2": (0.85, 1.0, 1.15)}
+RESTART_GAIN, MAX_RESTARTS = 0.01, 6
+# which parameter of `FrictionParams` each identified combination sets
+IDENTIFIED_AS = {
+    "static_friction": "static_torque_n_m",
+    "kinetic_friction": "kinetic_torque_n_m",
+    "inertia_kg_m2": "inertia_kg_m2",
+    "stroke_m": "stroke_m",
+}
+NAMES = ("static_torque_n_m", "kinetic_torque_n_m", "inertia_kg_m2", "stroke_m")
+
+
+@dataclass(frozen=True, eq=False)
+class RunData:
+    """One recorded run as the fit sees it."""
+
+    number: int
+    load_kg: float
+    preload_n: float
+    drive: Waveform
+    spa_v: np.ndarray  # the chain's volts at the SPA over MODEL_CYCLES periods
+    rate_hz: float
+    step_rad: float  # the measured mean step along the drive direction
+    sigma_rad: float  # its standard error, floored at MODEL_FLOOR of it
+
+
+@dataclass(frozen=True)
+class Estimate:
+    name: str
+    value: float
+    sigma: float  # one standard deviation, from the covariance
+
+    @property
+    def relative(self) -> float:
+        return self.sigma / abs(self.value)
+
+
+@dataclass(frozen=True, eq=False)
+class Identification:
+    file: str
+    runs: tuple[int, ...]
+    base: FrictionParams  # the rig's values, held where not identified
+    values: dict[str, float]  # the fitted parameters (NAMES, less the inertia at 0 g)
+    covariance: np.ndarray  # of `values`, in their units, in their order
+    measured_rad: np.ndarray
+    predicted_rad: np.ndarray
+    sigma_rad: np.ndarray
+    evaluations: int
+
+    @property
+    def inertia_identified(self) -> bool:
+        """False when every run is at 0 g: the steps then fix only torque/inertia ratios."""
+        return "inertia_kg_m2" in self.values
+
+    @property
+    def estimates(self) -> tuple[Estimate, ...]:
+        """The identified combinations with their standard deviations: the torques, inertia
+        and stroke; at 0 g the torques per unit inertia and the stroke instead."""
+        sigmas = np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+        out = []
+        for (name, value), sigma in zip(self.values.items(), sigmas, strict=True):
+            if not self.inertia_identified and name.endswith("_torque_n_m"):
+                inertia = self.base.inertia_kg_m2  # held: only the ratio means anything
+                name = name.removesuffix("_n_m") + "_per_inertia_rad_s2"
+                value, sigma = value / inertia, sigma / inertia
+            out.append(Estimate(name, float(value), float(sigma)))
+        return tuple(out)
+
+    @property
+    def params(self) -> FrictionParams:
+        """The identified parameter set at 0 g (the rig's values where not identified)."""
+        return _params(self.base, self.values, self.base.preload_n, 0.0)
+
+    @property
+    def residuals_rad(self) -> np.ndarray:
+        return self.measured_rad - self.predicted_rad
+
+    @property
+    def chi2_per_dof(self) -> float:
+        dof = max(1, self.measured_rad.size - len(self.values))
+        return float(np.sum((self.residuals_rad / self.sigma_rad) ** 2) / dof)
+
+
+def read_runs(path: Path, numbers: Sequence[int] | None = None) -> tuple[list[RunData], RigConfig]:
+    """The runs to fit (all measuring runs with cycles, or ``numbers``) and the rig config."""
+    from labrig import recording
+    from labrig.config import rig_from_text
+    from labrig.rig import sim_bench
+
+    with recording.open(path) as rec:
+        chosen = [rec.run(n) for n in numbers] if numbers else list(rec.runs)
+        if not chosen:
+            raise ConfigError(f"{path}: no runs to fit")
+        config = rig_from_text(chosen[0].rig_config_toml, f"{path} run {chosen[0].number}")
+        base = rig_physics(config)
+        # the bench's DAQ and amplifier, physics aside (they do not depend on it)
+        bench = sim_bench(dataclasses.replace(config, faults=type(config.faults)()), base)
+        data = []
+        for run in chosen:
+            steps = run.steps
+            if steps is None or steps.count == 0:
+                if numbers:
+                    raise ConfigError(f"{path}: run {run.number} has no measured cycle to fit")
+                continue
+            data.append(_run_data(run, config, base, bench))
+        if not data:
+            raise ConfigError(f"{path}: none of its {len(chosen)} runs has a measured cycle")
+    return data, config
+
+
+def rig_physics(config: RigConfig) -> FrictionParams:
+    """The rig's values of everything the fit holds, and its starting point: the rig's named
+    preset, never a simulated bench's own [sim.physics] (the truth a test hides); a real rig's
+    motor section gives its contact radius and stroke."""
+    from labrig.config.resolve import physics_params
+
+    params = physics_params(config.sim.preset, {})
+    if config.uses_sim:
+        return params
+    motor = config.motor
+    stroke_m = motor.stroke_m_per_v * params.stroke_ref_v
+    return params.with_values(radius_m=motor.contact_radius_m, stroke_m=stroke_m, load_arm_m=None)
+
+
+def _run_data(run: Run, config: RigConfig, base: FrictionParams, bench: SimBench) -> RunData:
+    from labrig.sequence import DriveSpec, drive_keys
+
+    steps = run.steps
+    assert steps is not None
+    names = {p.name for p in drive_keys()}
+    drive = DriveSpec(**{k: v for k, v in run.parameters.items() if k in names}).build()
+    rate_hz = run.drive.rate_hz if run.drive is not None else config.daq.rate_hz
+    daq_v = bench.ao.quantise(drive.samples(rate_hz, MODEL_CYCLES) / config.amplifier.gain_v_per_v)
+    bench.restore({"level_v": float(daq_v[0])}, config.sim.seed)  # at rest at the drive's start
+    spa_v = bench.amp.output(daq_v)
+    measured = np.array([c.step_rad for c in steps.cycles], dtype=float)
+    measured = measured[np.isfinite(measured)]
+    mean = float(measured.mean())
+    spread = float(measured.std(ddof=1) / math.sqrt(measured.size)) if measured.size > 1 else 0.0
+    return RunData(
+        number=run.number,
+        load_kg=float(run.parameters.get("load_kg", base.load_kg)),
+        preload_n=float(run.parameters.get("preload_n", base.preload_n)),
+        drive=drive,
+        spa_v=spa_v,
+        rate_hz=rate_hz,
+        step_rad=mean,
+        sigma_rad=max(spread, MODEL_FLOOR * abs(mean)),
+    )
+
+
+def _params(
+    base: FrictionParams, values: dict[str, float], preload_n: float, load_kg: float
+) -> FrictionParams:
+    """``base`` with the fitted torques (at the base's preload), inertia and stroke, at a run's
+    preload and load; the coefficients clipped into what the model can describe (f_d <= f_s,
+    a load M_k holds), so an iterate of the fit past them is still a number."""
+    per_unit_f = base.contacts * base.preload_n * base.radius_m  # torque per unit coefficient
+    f_s = values.get("static_torque_n_m", base.static_torque_n_m) / per_unit_f
+    f_d = values.get("kinetic_torque_n_m", base.kinetic_torque_n_m) / per_unit_f
+    load_torque = load_kg * base.gravity_m_s2 * base.arm_m
+    f_hold = 1.001 * load_torque / (base.contacts * preload_n * base.radius_m)
+    f_d = min(max(f_d, f_hold, 1e-6), 10.0)
+    f_s = min(max(f_s, f_d), 10.0)
+    return base.with_values(
+        static_friction=f_s,
+        kinetic_friction=f_d,
+        inertia_kg_m2=min(max(values.get("inertia_kg_m2", base.inertia_kg_m2), 1e-15), 1.0),
+        stroke_m=min(max(values.get("stroke_m", base.stroke_m), 1e-12), 1e-3),
+        preload_n=preload_n,
+        load_kg=load_kg,
+    )
+
+
+def model_step_rad(params: FrictionParams, run: RunData) -> float:
+    """The mean step of ``run``'s drive on the bench chain with ``params``."""
+    from sim_backend.physics import Rotor, RotorState
+    from sim_backend.physics.spa import SpaResponse
+
+    rest_v = float(run.spa_v[0])  # the drive's start, held before it (a backward one: V0)
+    rest_m = rest_v * params.stroke_m_per_v
+    x_m = SpaResponse(params, run.rate_hz, rest_v)(run.spa_v)
+    rotor = Rotor(params, run.rate_hz, RotorState(0.0, 0.0, 0, rest_m, rest_m))
+    angle = rotor.advance(x_m).angle_rad  # from 0 rad
+    period = run.drive.period_samples(run.rate_hz)
+    ends = angle[period - 1 :: period]
+    sign = 1.0 if run.drive.direction == "forward" else -1.0
+    return sign * float(ends[-1]) / ends.size
+
+
+def predict(base: FrictionParams, values: dict[str, float], data: Sequence[RunData]) -> np.ndarray:
+    return np.array(
+        [model_step_rad(_params(base, values, r.preload_n, r.load_kg), r) for r in data]
+    )
+
+
+def residuals(
+    log_x: np.ndarray, names: Sequence[str], base: FrictionParams, data: Sequence[RunData]
+) -> np.ndarray:
+    """Weighted residuals (measured − model)/σ of each run at log parameters ``log_x``."""
+    values = dict(zip(names, np.exp(log_x), strict=True))
+    measured = np.array([r.step_rad for r in data])
+    sigma = np.array([r.sigma_rad for r in data])
+    return (measured - predict(base, values, data)) / sigma
+
+
+def identify(path: Path, numbers: Sequence[int] | None = None) -> Identification:
+    """Fit the runs of ``path`` (see the module docstring); `ConfigError` if they cannot."""
+    data, config = read_runs(path, numbers)
+    base = rig_physics(config)
+    return fit(data, base, str(path))
+
+
+def fit(data: Sequence[RunData], base: FrictionParams, file: str) -> Identification:
+    """Least squares from the rig's values; the covariance from the Jacobian, scaled by the
+    residual variance."""
+    at_zero = all(r.load_kg == 0 for r in data)  # steps scale with M/I: I is not fixed
+    names = tuple(n for n in NAMES if not (at_zero and n == "inertia_kg_m2"))
+    if len(data) <= len(names):
+        raise ConfigError(
+            f"{file}: {len(data)} runs with cycles cannot fix {len(names)} parameters; "
+            f"record at least {len(names) + 1}"
+        )
+    result, evaluations = _least_squares(names, base, data)
+    values = np.exp(result.x)
+    s2 = float(np.sum(result.fun**2)) / (len(data) - len(names))
+    cov_log = np.linalg.pinv(result.jac.T @ result.jac) * s2
+    fitted = dict(zip(names, map(float, values), strict=True))
+    return Identification(
+        file=file,
+        runs=tuple(r.number for r in data),
+        base=base,
+        values=fitted,
+        covariance=cov_log * np.outer(values, values),  # d(value) = value·d(log value)
+        measured_rad=np.array([r.step_rad for r in data]),
+        predicted_rad=predict(base, fitted, data),
+        sigma_rad=np.array([r.sigma_rad for r in data]),
+        evaluations=evaluations,
+    )
+
+
+def _least_squares(
+    names: Sequence[str], base: FrictionParams, data: Sequence[RunData]
+) -> tuple[Any, int]:
+    """The best of least_squares from every start (`START_SCALES`), each restarted while it
+    gains: scipy's result of the best (its Jacobian at its optimum), and the evaluations."""
+    from scipy.optimize import least_squares
+
+    best, evaluations = None, 0
+    for scales in itertools.product(*(START_SCALES.get(n, (1.0,)) for n in names)):
+        x = np.log([getattr(base, n) * k for n, k in zip(names, scales, strict=True)])
+        result = None
+        for _ in range(MAX_RESTARTS):
+            again = least_squares(
+                residuals, x, args=(names, base, data), diff_step=DIFF_STEP, xtol=1e-4
+            )
+            evaluations += again.nfev
+            if result is not None and again.cost > result.cost * (1 - RESTART_GAIN):
+                break
+            result, x = again, again.x
+        assert result is not None
+        if best is None or result.cost < best.cost:
+            best = result
+    return best, evaluations

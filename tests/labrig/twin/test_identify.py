@@ -1,0 +1,224 @@
+"""`labrig identify` against recordings of the simulated bench with physics it is not told.
+
+The runs are recorded through `labrig run` on the simulated rig with all its devices (DAQ
+quantisation, amplifier slew and bandwidth, SPA resonance, capaNCDT noise and quantisation);
+the rig's [sim.physics] holds the truth, which identify must not read (it fits as on a real
+bench, from the preset and the steps). Numbers checked are those a physicist would: the static
+and kinetic friction torques M_s = N·F·f_s·R, M_k = N·F·f_d·R, the rotor inertia and the
+stroke within 2 %, the steps of drives not fitted on within 3 %, and at 0 g only the ratios.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from labrig.cli.main import main
+from labrig.config import load_rig
+from labrig.config.resolve import physics_params
+from labrig.twin import identify as ident
+from sim_backend.physics import PRESETS
+
+ROOT = Path(__file__).resolve().parents[3]
+SEQUENCES = ROOT / "configs" / "sequences"
+HIDDEN = {
+    "static_friction": 0.19,
+    "kinetic_friction": 0.155,
+    "inertia_kg_m2": 1.9e-9,
+    "stroke_m": 2.3e-7,
+}
+TRUE = PRESETS["paper"].with_values(**HIDDEN)
+FIT_SEQUENCE = """
+rig = "{rig}"
+[drive]
+waveform = "power"
+amplitude_v = 100.0
+frequency_hz = 500.0
+rise_s = 1e-3
+return_s = 20e-6
+[run]
+cycles = 6
+[sweep]
+mode = "grid"
+load_kg = {loads}
+n = [3, 8, 14, 22]
+"""
+
+
+def _rig(folder: Path, **extra: object) -> Path:
+    text = (ROOT / "configs" / "sim.toml").read_text(encoding="utf-8")
+    lines = "".join(f"{k} = {v!r}\n" for k, v in {**HIDDEN, **extra}.items())
+    rig = folder / "hidden.toml"
+    rig.write_text(text.replace("[sim.physics]", "[sim.physics]\n" + lines, 1), encoding="utf-8")
+    return rig
+
+
+def _record(folder: Path, sequence: Path, name: str) -> Path:
+    out = folder / f"{name}.h5"
+    code = main(["run", str(sequence), "--rig", str(folder / "hidden.toml"), "--out", str(out)])
+    assert out.exists(), code
+    return out
+
+
+def _fit_sequence(folder: Path, loads: str) -> Path:
+    path = folder / f"fit-{len(loads)}.toml"
+    path.write_text(FIT_SEQUENCE.format(rig=folder / "hidden.toml", loads=loads), "utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("identify")
+    _rig(folder)
+    return {
+        "fit": _record(folder, SEQUENCES / "identify-28.toml", "fit"),
+        "zero": _record(folder, SEQUENCES / "identify-0g.toml", "zero"),
+        "check": _record(folder, SEQUENCES / "identify-check.toml", "check"),
+    }
+
+
+@pytest.fixture(scope="module")
+def identified(recorded: dict[str, Path]) -> ident.Identification:
+    return ident.identify(recorded["fit"])
+
+
+def test_recovers_the_friction_torques_inertia_and_stroke(
+    identified: ident.Identification,
+) -> None:
+    true = {
+        "static_torque_n_m": TRUE.static_torque_n_m,
+        "kinetic_torque_n_m": TRUE.kinetic_torque_n_m,
+        "inertia_kg_m2": TRUE.inertia_kg_m2,
+        "stroke_m": TRUE.stroke_m,
+    }
+    found = {e.name: e for e in identified.estimates}
+    assert set(found) == set(true)
+    for name, value in true.items():
+        assert found[name].value == pytest.approx(value, rel=0.02), name
+        assert 0 < found[name].relative < 0.02, name  # the data carry every one of them
+    # the fit starts from the preset, 5-14 % away: it moved every parameter there
+    assert identified.params.static_friction == pytest.approx(0.19, rel=0.02)
+    assert identified.params.kinetic_friction == pytest.approx(0.155, rel=0.02)
+    cov = identified.covariance
+    assert np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_predicts_the_steps_of_drives_it_was_not_fitted_on(
+    identified: ident.Identification, recorded: dict[str, Path]
+) -> None:
+    data, _ = ident.read_runs(recorded["check"])
+    measured = np.array([r.step_rad for r in data])
+    predicted = ident.predict(identified.base, identified.values, data)
+    assert len(data) == 6
+    np.testing.assert_allclose(predicted, measured, rtol=0.03)
+
+
+def test_the_preset_it_writes_is_the_identified_physics(
+    identified: ident.Identification,
+    recorded: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    preset = tmp_path / "twin.toml"
+    assert main(["identify", str(recorded["fit"]), "--out", str(preset)]) == 0
+    assert physics_params(str(preset), {}) == identified.params
+    # [sim] preset = "path.toml" in a rig config, and labrig simulate --preset PATH
+    rig = tmp_path / "rig.toml"
+    rig.write_text(f'[sim]\npreset = "{preset.as_posix()}"\n', encoding="utf-8")
+    config = load_rig(rig)
+    assert physics_params(config.sim.preset, config.sim.physics) == identified.params
+    capsys.readouterr()
+    assert main(["simulate", "--preset", str(preset), "--n", "8", "--cycles", "1", "--json"]) == 0
+    params = json.loads(capsys.readouterr().out)["params"]
+    assert params["inertia_kg_m2"] == identified.params.inertia_kg_m2
+    import tomllib
+
+    record = tomllib.loads(preset.read_text(encoding="utf-8"))["identify"]
+    assert record["file"] == str(recorded["fit"]) and record["runs"] == list(range(1, 29))
+    assert {"preload_n", "spa_resonance_hz"} <= set(record["not_identified"])
+    assert np.array(record["covariance"]["matrix"]).shape == (4, 4)
+
+
+def test_zero_load_only_fixes_ratios_and_refuses_the_inertia(
+    recorded: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    preset = tmp_path / "zero.toml"
+    assert main(["identify", str(recorded["zero"]), "--json", "--out", str(preset)]) == 2
+    out, err = capsys.readouterr()
+    assert not preset.exists()
+    assert "every run is at 0 g" in err and "not the inertia" in err and err.count("\n") == 1
+    report = json.loads(out)
+    assert report["inertia_identified"] is False
+    found = report["identified"]
+    assert "inertia_kg_m2" not in found
+    i = TRUE.inertia_kg_m2
+    ratio_s = found["static_torque_per_inertia_rad_s2"]["value"]
+    ratio_k = found["kinetic_torque_per_inertia_rad_s2"]["value"]
+    # M_k/I from every run's overshoot; M_s/I from the two that slip in the rise (n >= 20)
+    assert ratio_k == pytest.approx(TRUE.kinetic_torque_n_m / i, rel=0.02)
+    assert ratio_s == pytest.approx(TRUE.static_torque_n_m / i, rel=0.05)
+
+
+def test_the_step_is_a_staircase_in_static_friction(recorded: dict[str, Path]) -> None:
+    """Why `DIFF_STEP` spans stairs: in stick-slip-shoot mode (n = 20 at 1 g, n* ~ 7) a
+    stuck rotor breaks free only at a sample-interval start, so a change of M_s by 1e-7 of
+    it leaves the step exactly as it was, and over +-10 % the step takes a few values only,
+    each over a stair of ~2 % of M_s."""
+    data, config = ident.read_runs(recorded["fit"], [20])
+    run, base = data[0], ident.rig_physics(config)
+    assert run.load_kg == pytest.approx(1e-3) and run.drive.n == 20  # type: ignore[attr-defined]
+
+    def step(scale: float) -> float:
+        values = {"static_torque_n_m": base.static_torque_n_m * scale}
+        return float(ident.predict(base, values, data)[0])
+
+    assert step(1 + 1e-7) == step(1.0) == step(1 - 1e-7)
+    stairs = {step(scale) for scale in np.linspace(0.9, 1.1, 21)}
+    assert 3 <= len(stairs) <= 15
+    assert (max(stairs) - min(stairs)) > 0.05 * step(1.0)  # M_s matters, in stairs
+
+
+@pytest.mark.parametrize(
+    ("argv", "said"),
+    [
+        (["--runs", "99"], "no run 99"),
+        (["--runs", "1-2"], "cannot fix"),
+        (["--out", "twin.txt"], "must end in .toml"),
+    ],
+)
+def test_bad_input_is_one_line(
+    recorded: dict[str, Path],
+    capsys: pytest.CaptureFixture[str],
+    argv: list[str],
+    said: str,
+) -> None:
+    assert main(["identify", str(recorded["fit"]), *argv]) == 2
+    err = capsys.readouterr().err
+    assert said in err and err.count("\n") == 1
+
+
+def test_runs_without_cycles_and_files_without_runs_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the sensor's samples lost throughout: the run is recorded, it measures no cycle
+    _rig(tmp_path)
+    rig = tmp_path / "hidden.toml"
+    text = rig.read_text(encoding="utf-8")
+    faults = "[faults]\nsensor_dropout_at_s = 0.0\nsensor_dropout_s = 100.0"
+    rig.write_text(text.replace("[faults]", faults, 1), encoding="utf-8")
+    sequence = _fit_sequence(tmp_path, "[0.0]")
+    out = tmp_path / "blind.h5"
+    main(["run", str(sequence), "--rig", str(rig), "--out", str(out)])
+    capsys.readouterr()
+    assert main(["identify", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "has a measured cycle" in err and err.count("\n") == 1
+    not_a_recording = tmp_path / "empty.h5"
+    import h5py
+
+    h5py.File(not_a_recording, "w").close()
+    assert main(["identify", str(not_a_recording)]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
