@@ -20,15 +20,17 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from labrig.config import RigConfig
-from labrig.plan import PointPlan
-from labrig.rig import Check
 from labrig.twin.design import Axis, Design
 from labrig.twin.points import STATUS_OK, Setting, evaluate
 
+if TYPE_CHECKING:
+    from labrig.config import RigConfig
+    from labrig.plan import PointPlan
+    from labrig.rig import Check
 OBJECTIVES = ("velocity", "step", "step-per-charge")
 # The search box per waveform: (name, low, high, log). Rise share is the rise's part of the
 # period (a power drive's rise_s = share / frequency); wide enough that the preflight, not
