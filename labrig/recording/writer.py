@@ -28,7 +28,7 @@ import numpy as np
 from drivers.errors import LabrigError, one_line
 from drivers.types import SampleBlock
 from labrig.analysis.steps import CYCLE_COLUMNS, CycleResult, cycle_rows
-from labrig.recording import layout, sweep
+from labrig.recording import heap, layout, sweep
 from labrig.recording.create import RunTemplates, check_root, init_root, new_run, new_session
 from labrig.recording.opening import (
     create_for_writing,
@@ -73,6 +73,7 @@ class Recorder:
         flush_interval_s: float = FLUSH_INTERVAL_S,
         batch_runs: int = layout.BATCH_RUNS,
     ) -> None:
+        heap.large_blocks_from_the_os()  # or the C heap grows with a long recording
         self.path = Path(path)
         self.setup = session
         self.provenance = provenance or Provenance.current(operator)
@@ -290,8 +291,8 @@ class RunWriter:
                 f"{self._drive.channels}; expected (channels, n)"
             )
         for (daq, spa), row in zip(self._drive_series, samples, strict=True):
-            daq.add(row.copy())
-            spa.add(row * self._drive.gain_v_per_v)
+            daq.add(row)
+            spa.add(row, scale=self._drive.gain_v_per_v)
         self._unflushed_s[DRIVE] += samples.shape[1] / self._drive.rate_hz
         self._flush_if_due()
 
@@ -396,28 +397,50 @@ class RunWriter:
 
 
 class _Series:
-    """A growable 1-D dataset and the values waiting to be appended to it."""
+    """A growable 1-D dataset and the values waiting to be appended to it.
+
+    The values wait in one buffer of the dataset's dtype that is kept and reused from flush
+    to flush (it grows to the largest flush, ~0.5 s of data, and stays): each flush used to
+    concatenate its blocks into a new array of up to 4 MB per drive series, freed again
+    after the write, and such large, varied, short-lived allocations are what a C heap
+    fragments on (bench/soak.py).
+    """
 
     def __init__(self, group: h5py.Group, name: str) -> None:
         self.dataset = _open_appending(group, name)
         self.length = int(self.dataset.shape[0])
-        self._pending: list[np.ndarray] = []
+        self._buffer = np.empty(0, dtype=self.dataset.dtype)
+        self._used = 0  # values waiting at the buffer's start
 
-    def add(self, values: np.ndarray) -> None:
-        self._pending.append(values)
+    def add(self, values: np.ndarray, scale: float | None = None) -> None:
+        """Copy ``values`` (times ``scale`` if given) into the buffer: the caller may
+        reuse its array."""
+        end = self._used + values.shape[0]
+        if end > self._buffer.shape[0]:
+            grown = np.empty(max(end, 2 * self._buffer.shape[0]), dtype=self._buffer.dtype)
+            grown[: self._used] = self._buffer[: self._used]
+            self._buffer = grown
+        room = self._buffer[self._used : end]
+        if scale is None:
+            room[...] = values
+        else:
+            np.multiply(values, scale, out=room)
+        self._used = end
 
     @property
     def pending_bytes(self) -> int:
-        return sum(v.nbytes for v in self._pending)
+        return self._used * self._buffer.itemsize
+
+    @property
+    def capacity(self) -> int:
+        """Values the buffer holds without growing."""
+        return int(self._buffer.shape[0])
 
     def write(self) -> None:
-        if not self._pending:
+        if not self._used:
             return
-        values = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
-        self._pending = []  # dropped even if the write fails: memory stays bounded
-        if values.dtype.kind == "S":  # h5py converts text only from its own string dtype
-            values = values.astype(self.dataset.dtype)
-        self.length = _append(self.dataset, values, self.length)
+        used, self._used = self._used, 0  # dropped even if the write fails
+        self.length = _append(self.dataset, self._buffer[:used], self.length)
 
 
 class _Stream:
@@ -445,10 +468,10 @@ class _Stream:
                     f"stream {self.setup.name!r}: block of {n} samples with {block.raw.size} "
                     "raw values; set raw_dtype=None for a sensor without raw values"
                 )
-            self.raw.add(np.array(block.raw, dtype=self.setup.raw_dtype))
-        self.displacement.add(np.array(block.displacement_m, dtype=np.float64))
+            self.raw.add(block.raw)  # copied, converted to the dataset's dtype
+        self.displacement.add(block.displacement_m)
         self.time.add(block.time_s)
-        self.status.add(np.array(block.status, dtype=np.uint8))
+        self.status.add(block.status)
         row = {"first_index": block.first_index, "t0_s": block.t0_s, "dt_s": block.dt_s}
         row["row"] = self._rows
         for key, value in row.items():

@@ -4,14 +4,23 @@ check the bounds themselves, never a time or a machine's speed; bench/soak.py me
 
 from __future__ import annotations
 
+import os
+import platform
+import subprocess
+import sys
+import tracemalloc
 from pathlib import Path
 
 import h5py
 import numpy as np
+import pytest
 
+import labrig.recording
+from drivers.types import SampleBlock
 from labrig.config import load_rig
 from labrig.engine import Engine, PointPlan, RunListener
-from labrig.recording import Recorder
+from labrig.recording import Recorder, RunWriter, heap
+from labrig.recording.writer import FLUSH_INTERVAL_S
 from labrig.rig import build_rig
 from labrig.run_record import RecordingListener
 from labrig.sequence import load_sequence
@@ -91,3 +100,108 @@ def test_a_simulation_on_its_virtual_clock_waits_for_the_writer_at_the_queue_bou
     writer at the queue's bound (bench/soak.py sets a small one), instead of failing the run,
     so what waits in memory is at most that bound however fast the simulation runs."""
     assert _bounds(tmp_path, 2**20) == [(2**20, True)]
+
+
+def _traced_peak_bytes(run: RunWriter, drive: list[np.ndarray], blocks: list[SampleBlock]) -> int:
+    """What Python's allocators (numpy's arrays among them) held at most, above what they
+    held before, while ``run`` took these blocks and flushed them."""
+    tracemalloc.start()
+    try:
+        before, _ = tracemalloc.get_traced_memory()
+        tracemalloc.reset_peak()
+        for samples, block in zip(drive, blocks, strict=True):
+            run.write_drive(samples)
+            run.write_sensor("rotor", block)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return peak - before
+
+
+def test_a_flush_reuses_its_buffers_instead_of_allocating_one_per_flush(tmp_path: Path) -> None:
+    """Each flush concatenated its blocks into a new array per dataset (4 MB per drive
+    series at 1 MS/s), and copied each drive block twice more, all freed again after the
+    write: large, varied, short-lived blocks that the C heap kept growing on (bench/soak.py).
+    Values now wait in one buffer per dataset, kept from flush to flush: once it holds a
+    flush, taking and flushing more blocks allocates no array of a block's size."""
+    drive_n = int(example.DRIVE_RATE_HZ * example.BLOCK_S)
+    sensor_n = int(example.SENSOR_RATE_HZ * example.BLOCK_S)
+    per_flush = round(FLUSH_INTERVAL_S / example.BLOCK_S)  # blocks per automatic flush
+    count = 4 * per_flush
+    drive = [example.drive_v(k * drive_n, (k + 1) * drive_n) for k in range(count)]
+    blocks = [example.sensor_block(k * sensor_n, sensor_n) for k in range(count)]
+    half = count // 2
+    with Recorder(tmp_path / "r.h5", example.session(), provenance=PROVENANCE) as recorder:
+        run = recorder.start_run(example.start())
+        assert _traced_peak_bytes(run, drive[:half], blocks[:half]) > drive[0].nbytes  # filled
+        daq, spa = run._drive_series[0]
+        buffers = [daq._buffer, spa._buffer]
+        peak = _traced_peak_bytes(run, drive[half:], blocks[half:])
+        assert [daq._buffer, spa._buffer] == buffers and daq.capacity >= per_flush * drive_n
+        # a sensor block's few KiB of temporaries (its time_s) at most
+        assert peak < drive[0].nbytes // 2, f"{peak:,} bytes for blocks of {drive[0].nbytes:,}"
+        run.finish("complete")
+    with labrig.recording.open(tmp_path / "r.h5") as recording:  # all there, in order
+        (run_read,) = recording.runs
+        written = np.concatenate(drive, axis=1)[0]
+        assert run_read.drive is not None
+        assert np.array_equal(run_read.drive.daq_v("ao0"), written)
+        assert np.array_equal(run_read.drive.spa_v("ao0"), example.GAIN_V_PER_V * written)
+        stream = run_read.streams["rotor"]
+        expected = np.concatenate([b.displacement_m for b in blocks])
+        assert np.array_equal(stream.displacement_m, expected, equal_nan=True)
+        raw = stream.raw
+        assert raw is not None and np.array_equal(raw, np.concatenate([b.raw for b in blocks]))
+
+
+# Run in a new process: the setting is per process, and this one may have made a recorder.
+_THRESHOLD_PROBE = """
+import ctypes, sys
+libc = ctypes.CDLL(None)
+libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, (ctypes.c_size_t,)
+libc.free.argtypes = (ctypes.c_void_p,)
+class Info(ctypes.Structure):  # glibc's struct mallinfo2 (2.33+)
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks",
+                "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
+libc.mallinfo2.restype = Info
+if sys.argv[1] == "recorder":
+    from pathlib import Path
+    from labrig.recording import Recorder
+    from tests.labrig.recording import example
+    from tests.labrig.recording.conftest import PROVENANCE
+    Recorder(Path(sys.argv[2]), example.session(), provenance=PROVENANCE).close()
+libc.free(libc.malloc(4 << 20))  # a large block from mmap, freed: glibc raises its threshold
+before = libc.mallinfo2()
+blocks = [libc.malloc(1 << 20) for _ in range(16)]  # larger than the initial 128 KiB
+after = libc.mallinfo2()
+print(after.hblks - before.hblks, (after.arena - before.arena) >> 20)
+for block in blocks:
+    libc.free(block)
+"""
+
+
+def _mapped_after_a_large_free(*args: str) -> tuple[int, int]:
+    """Of 16 blocks of 1 MiB asked after a block of 4 MiB was freed: how many came from
+    mmap, and by how many MiB they grew the heap."""
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("MALLOC_MMAP_THRESHOLD_", "GLIBC_TUNABLES")
+    }
+    done = subprocess.run(
+        [sys.executable, "-c", _THRESHOLD_PROBE, *args],
+        capture_output=True, text=True, cwd=ROOT, env=env, check=True,
+    )  # fmt: skip
+    mapped, heap_mib = done.stdout.split()
+    return int(mapped), int(heap_mib)
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's malloc only")
+def test_a_recorder_keeps_large_blocks_off_the_c_heap(tmp_path: Path) -> None:
+    """glibc serves blocks of at least its mmap threshold (128 KiB) from mmap and returns
+    them to the OS on free, but raises the threshold to the size of each such block freed
+    (mallopt(3)): after that, a recorder's drive blocks and HDF5's chunk buffers came from
+    the heap, whose arenas grew in bench/soak.py with the memory in use flat. A recorder
+    fixes the threshold: large blocks stay mmaps of their own after a larger one was freed,
+    so freeing one gives it back, and the heap holds only small ones."""
+    assert _mapped_after_a_large_free("plain") == (0, 16)  # glibc's dynamic threshold
+    assert _mapped_after_a_large_free("recorder", str(tmp_path / "r.h5")) == (16, 0)
+    assert heap.large_blocks_from_the_os()  # and in this process (once set, it stays)
