@@ -19,12 +19,14 @@ The memory figure is the least-squares slope of the raw RSS against virtual time
 recorder's queue is bounded at `QUEUE_MIB` here and the simulated bench is not real-time, so
 the engine waits for the writer there, and the data in flight (that queue, the writer's half
 second of buffers) stay small and bounded however fast the machine runs; sampled every
-virtual second, their sawtooth averages out of the slope.
+virtual second, their sawtooth mostly averages out of the slope, and a second slope, of RSS
+less the queue's data at each sample, shows how much it did not.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import resource
@@ -165,10 +167,21 @@ class Soak:
     queue_mib_max: float  # ... and the most data they held
 
 
-def soak(minutes: float, out: Path, *, drive: str = "power", trace: bool = False) -> Soak:
-    """One recorded run of ``minutes`` virtual minutes into ``out`` (which must not exist)."""
+def soak(
+    minutes: float,
+    out: Path,
+    *,
+    drive: str = "power",
+    trace: bool = False,
+    watchdog_s: float | None = None,
+) -> Soak:
+    """One recorded run of ``minutes`` virtual minutes into ``out`` (which must not exist);
+    ``watchdog_s`` replaces the rig's (see `main`)."""
     cycles = round(minutes * 60.0 * FREQUENCY_HZ)
     config = load_rig(None)
+    if watchdog_s is not None:
+        safety = dataclasses.replace(config.safety, watchdog_s=watchdog_s)
+        config = dataclasses.replace(config, safety=safety)
     watch = Watch(trace=trace)
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "soak.toml"
@@ -283,6 +296,12 @@ def main() -> int:
     parser.add_argument("--drive", choices=sorted(DRIVES), default="power", help="waveform")
     parser.add_argument("--out", type=Path, default=None, help="HDF5 file (default: a temp)")
     parser.add_argument("--trace", action="store_true", help="tracemalloc: where memory grows")
+    # The watchdog counts wall time: on a machine loaded many times its cores, the engine
+    # waiting for the writer at the queue's bound went > 2 s unfed and the run ended early
+    # (failed: watchdog), before its 10 virtual minutes. The feed gap is printed either way.
+    parser.add_argument(
+        "--watchdog-s", type=float, default=None, help="the rig's watchdog (default 2 s)"
+    )
     args = parser.parse_args()
     print(
         f"machine: {platform.node()} {platform.machine()} {os.cpu_count()} CPUs, "
@@ -290,7 +309,9 @@ def main() -> int:
     )
     with tempfile.TemporaryDirectory() as folder:
         out = args.out or Path(folder) / "soak.h5"
-        result = soak(args.minutes, out, drive=args.drive, trace=args.trace)
+        result = soak(
+            args.minutes, out, drive=args.drive, trace=args.trace, watchdog_s=args.watchdog_s
+        )
         run_peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10  # Linux: KiB
         file = read_back(out)
         size_mib = out.stat().st_size / 2**20
@@ -314,6 +335,15 @@ def main() -> int:
     print(
         f"RSS trend: {slope:+.3f} MiB per virtual minute (least squares after the warm-up; "
         f"from 1 virtual minute on: {memory_figures(w.rss, 60.0)[3]:+.3f})"
+    )
+    # the queue's data are resident while they wait (their large blocks are mmaps of their
+    # own: labrig.recording.heap), so its sawtooth moves RSS by up to QUEUE_MIB; the same
+    # slope without them shows whether where the samples fell in it made the figure
+    net = [(t, mib - queued) for (t, mib), (_, queued) in zip(w.rss, w.queued, strict=True)]
+    print(
+        f"RSS trend without the data waiting in the writer's queue: "
+        f"{memory_figures(net)[3]:+.3f} MiB per virtual minute "
+        f"(from 1 virtual minute on: {memory_figures(net, 60.0)[3]:+.3f})"
     )
     end_calls, end_mib = w.queued[-1] if w.queued else (0, 0.0)
     print(
