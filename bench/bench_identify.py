@@ -4,12 +4,16 @@ Records configs/sequences/identify-28.toml (4 loads x 7 n, 10 cycles) on the sim
 with physics the fit is not told (HIDDEN, sensor noise on), then:
 - times `labrig identify FILE --json` end to end in a fresh process (imports and numba's cache
   load included), the median of --repeat runs, with the machine's load;
-- with --strategies, fits the same data from the rig's preset four ways and prints the
-  evaluations, the time and each identified combination's error against the hidden truth:
-  least_squares with its default finite-difference step (sqrt(eps)), with DIFF_STEP 1e-3 and
-  the shipped `DIFF_STEP`, and a Powell (derivative-free) stage followed by least_squares.
+- with --strategies, fits the same data from the rig's preset five ways and prints the
+  evaluations, the time, chi2 and each identified combination's error against the hidden
+  truth: one least_squares from the preset with its default finite-difference step
+  (sqrt(eps)), with 1e-3 and with the shipped `DIFF_STEP`; a Powell (derivative-free) stage
+  followed by least_squares; and the shipped fit (multi-start, restarts).
 
-    .venv/bin/python bench/bench_identify.py [--repeat 5] [--strategies]
+- with --data-resonance-hz 80e3, the data's SPA resonates there while the fit assumes the
+  rig preset's (100 kHz): the shipped fit's errors are then that assumption's bias.
+
+    .venv/bin/python bench/bench_identify.py [--repeat 5] [--strategies] [--data-resonance-hz F]
 """
 
 from __future__ import annotations
@@ -91,7 +95,8 @@ def strategies(file: Path) -> None:
             f"{n.split('_')[0]} {(v / true[n] - 1) * 100:+6.2f} %"
             for n, v in zip(names, np.exp(x), strict=True)
         )
-        print(f"{label:<34} {evaluations:>5} evals {seconds:6.1f} s   {errors}")
+        chi2 = float(np.sum(ident.residuals(x, *args) ** 2))
+        print(f"{label:<34} {evaluations:>5} evals {seconds:6.1f} s  chi2 {chi2:7.2f}  {errors}")
 
     ident.residuals(start, *args)  # numba's cache load outside the timings
     for label, diff_step in (
@@ -111,18 +116,46 @@ def strategies(file: Path) -> None:
     result = least_squares(ident.residuals, first.x, args=args, diff_step=ident.DIFF_STEP)
     seconds = time.perf_counter() - t0
     report("Powell, then least_squares", result.x, first.nfev + result.nfev, seconds)
+    t0 = time.perf_counter()
+    shipped = ident.fit(data, base, str(file))
+    x = np.log([shipped.values[n] for n in names])
+    report("shipped: multi-start, restarts", x, shipped.evaluations, time.perf_counter() - t0)
+
+
+def bias(file: Path, resonance_hz: float) -> None:
+    from labrig.twin import identify as ident
+
+    result = ident.identify(file)
+    true = truth()
+    relative = result.residuals_rad / result.measured_rad
+    print(
+        f"data with the SPA resonance at {resonance_hz:g} Hz, model at "
+        f"{result.base.spa_resonance_hz:g} Hz: chi2/dof {result.chi2_per_dof:.2f}, largest "
+        f"residual {float(abs(relative).max()) * 100:.2f} % of the step"
+    )
+    for e in result.estimates:
+        print(
+            f"  {e.name:<20} {(e.value / true[e.name] - 1) * 100:+6.2f} % "
+            f"(sigma {e.relative * 100:.2f} %)"
+        )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--strategies", action="store_true")
+    parser.add_argument("--data-resonance-hz", type=float, default=None)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
-        file = record(Path(folder))
+        extra = (
+            {} if args.data_resonance_hz is None else {"spa_resonance_hz": args.data_resonance_hz}
+        )
+        file = record(Path(folder), **extra)
         print(f"load average before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
         if args.strategies:
             strategies(file)
+        if extra:
+            bias(file, args.data_resonance_hz)
         times = time_cli(file, args.repeat)
         print(
             f"labrig identify, 28 points x 10 cycles: median {statistics.median(times):.1f} s "
