@@ -19,7 +19,7 @@ import numpy as np
 
 from drivers.errors import ConfigError
 from labrig.analysis import CycleResult, StepSummary
-from labrig.waveforms import Waveform
+from labrig.waveforms import MAX_SAMPLES, Waveform
 from sim_backend.physics import SPA_DELAY_SAMPLES, FrictionParams, Rotor, Trajectory, phi0_rad
 from sim_backend.physics.spa import SpaResponse
 
@@ -63,10 +63,11 @@ def simulate_cycles(
 ) -> Iterator[CycleResult]:
     """The cycles of ``simulate(params, drive, rate_hz, cycles).summary``, one by one as
     they are computed, in memory that does not grow with the run (``chunk_samples`` drive
-    samples at a time; any chunking gives the same cycles): no cap on the run's length."""
+    samples at a time; any chunking gives the same cycles): no cap on the run's samples,
+    only `cycle_steps`'s limits. A bad drive or count raises here, before the first cycle
+    is asked for."""
     run = _FusedRun(params, drive, rate_hz, cycles)
-    for rows in run.stream(chunk_samples):
-        yield from run.cycles(rows)
+    return (cycle for rows in run.stream(chunk_samples) for cycle in run.cycles(rows))
 
 
 def cycle_steps(params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) -> np.ndarray:
@@ -78,8 +79,9 @@ def cycle_steps(params: FrictionParams, drive: Drive, rate_hz: float, cycles: in
     ``summary.steps_rad``, to rounding): cycle k's step is the angle at the start of cycle
     k + 1 minus at the start of cycle k, both taken one sample after the drive's period
     edges (the SPA's lag), and the last cycle ends at the run's last sample. Returns a
-    float64 array of ``cycles`` values. ConfigError for a drive the rate cannot sample or
-    ``cycles`` < 1; unlike `simulate`, there is no cap on the number of samples.
+    float64 array of ``cycles`` values. ConfigError for a drive the rate cannot sample, a
+    period over `waveforms.MAX_SAMPLES` samples, or ``cycles`` outside 1 … MAX_SAMPLES (a
+    sequence point's limit); unlike `simulate`, no cap on the run's samples.
     """
     run = _FusedRun(params, drive, rate_hz, cycles)
     return np.concatenate([rows[:, 0] for rows in run.stream(CHUNK_SAMPLES)])
@@ -90,10 +92,19 @@ class _FusedRun:
     period of volts that the loop repeats."""
 
     def __init__(self, params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) -> None:
-        if isinstance(cycles, bool) or not (isinstance(cycles, int) and cycles >= 1):
-            raise ConfigError(f"cycles={cycles!r} is not allowed: it must be an integer >= 1")
-        self.volts = drive.samples(rate_hz, 1)
+        if isinstance(cycles, bool) or not (isinstance(cycles, int) and 1 <= cycles <= MAX_SAMPLES):
+            raise ConfigError(
+                f"cycles={cycles!r} is not allowed: it must be an integer from 1 to "
+                f"{MAX_SAMPLES:,} (as a sequence point's)"
+            )
         self.period = drive.period_samples(rate_hz)
+        if self.period > MAX_SAMPLES:  # one period is built at once, the run is not
+            raise ConfigError(
+                f"frequency_hz={drive.frequency_hz:g} at rate_hz={rate_hz:g} gives "
+                f"{self.period:.3g} samples a period: at most {MAX_SAMPLES:,} (a higher "
+                f"frequency_hz or a lower rate_hz)"
+            )
+        self.volts = drive.samples(rate_hz, 1)
         self.rise = round(drive.rise_s * rate_hz)
         if not 1 <= self.rise < self.period:
             raise ConfigError(

@@ -1,9 +1,15 @@
-"""`labrig simulate`: one run of the bare physics (no devices) and its step analysis."""
+"""`labrig simulate`: one run of the bare physics (no devices) and its step analysis.
+
+The cycles are printed as they are computed (`simulation.simulate_cycles`), so a run of any
+length takes constant memory; the summary follows them.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
+from collections.abc import Iterable, Iterator
 from typing import TYPE_CHECKING, Any
 
 from drivers.errors import ConfigError
@@ -11,7 +17,8 @@ from labrig.waveforms import DEFAULT_WAVEFORM, DIRECTION, WAVEFORMS, Waveform
 from labrig.waveforms import parameters as waveform_parameters
 
 if TYPE_CHECKING:
-    from labrig.simulation import SimulatedRun
+    from labrig.analysis import CycleResult, StepSummary
+    from sim_backend.physics import FrictionParams
 
 
 def register(sub: Any) -> None:
@@ -52,7 +59,7 @@ def register(sub: Any) -> None:
 
 def run_simulate(args: argparse.Namespace) -> int:
     from labrig.config.resolve import physics_params
-    from labrig.simulation import simulate
+    from labrig.simulation import simulate_cycles
 
     overrides = dict(_parse_setting(item) for item in args.set)
     if args.load_g is not None:
@@ -60,8 +67,11 @@ def run_simulate(args: argparse.Namespace) -> int:
     if args.preload_n is not None:
         overrides["preload_n"] = args.preload_n
     params = physics_params(args.preset, overrides)
-    result = simulate(params, _drive(args), args.rate_hz, args.cycles)
-    print(json.dumps(as_json(result), indent=2) if args.json else as_table(result))
+    drive = _drive(args)
+    cycles = simulate_cycles(params, drive, args.rate_hz, args.cycles)
+    run = Run(params, drive, args.rate_hz, args.cycles)
+    lines = json_lines(run, cycles) if args.json else table_lines(run, cycles)
+    sys.stdout.writelines(line + "\n" for line in lines)
     return 0
 
 
@@ -105,58 +115,95 @@ def _shape_parameters(drive: Waveform) -> dict[str, Any]:
     return {"waveform": name} | {p.name: getattr(drive, p.name) for p in shape.parameters}
 
 
-def as_json(result: SimulatedRun) -> dict[str, Any]:
-    drive, summary = result.drive, result.summary
-    params: dict[str, Any] = result.params.to_dict()
+class Run:
+    """What the output says of the run besides its cycles; `summary` once they are through."""
+
+    def __init__(
+        self, params: FrictionParams, drive: Waveform, rate_hz: float, cycles: int
+    ) -> None:
+        from labrig.analysis.steps import StepStats
+
+        self.params, self.drive, self.rate_hz, self.cycles = params, drive, rate_hz, cycles
+        self.stats = StepStats()
+
+    def counted(self, cycles: Iterable[CycleResult]) -> Iterator[CycleResult]:
+        for cycle in cycles:
+            self.stats = self.stats.added(cycle)
+            yield cycle
+
+    @property
+    def summary(self) -> StepSummary:
+        from labrig.analysis import StepSummary
+
+        period = self.drive.period_samples(self.rate_hz)
+        return StepSummary.running(self.stats, self.rate_hz / period)
+
+
+def json_lines(run: Run, cycles: Iterable[CycleResult]) -> Iterator[str]:
+    """One JSON object, indented, its cycles first (each as it comes), then the summary
+    and the parameters."""
+    yield '{\n  "cycles": ['
+    row_text = None  # each row is written when the next one comes, with its comma
+    for c in run.counted(cycles):
+        if row_text is not None:
+            yield row_text + ","
+        row = {
+            "index": c.index,
+            "step_rad": c.step_rad,
+            "overshoot_rad": c.overshoot_rad,
+            "loss_rad": c.loss_rad,
+            "mode": c.mode,
+        }
+        row_text = _indented(row, 4)
+    if row_text is not None:
+        yield row_text
+    summary, drive = run.summary, run.drive
+    params: dict[str, Any] = run.params.to_dict()
     params |= _shape_parameters(drive) | {
         "rise_s": drive.rise_s,
         "rest_from_s": drive.rest_from_s,
         "direction": drive.direction,
-        "rate_hz": result.rate_hz,
+        "rate_hz": run.rate_hz,
     }
-    return {
+    rest = {
         "mean_step_rad": summary.mean_step_rad,
         "std_step_rad": summary.std_step_rad,
         "mean_velocity_rad_s": summary.mean_velocity_rad_s,
         "mode": summary.mode,
-        "cycles": [
-            {
-                "index": c.index,
-                "step_rad": c.step_rad,
-                "overshoot_rad": c.overshoot_rad,
-                "loss_rad": c.loss_rad,
-                "mode": c.mode,
-            }
-            for c in summary.cycles
-        ],
         "params": params,
     }
+    yield "  ],\n" + _indented(rest, 0)[2:]
 
 
-def as_table(result: SimulatedRun) -> str:
+def _indented(value: Any, by: int) -> str:
+    return "\n".join(" " * by + line for line in json.dumps(value, indent=2).splitlines())
+
+
+def table_lines(run: Run, cycles: Iterable[CycleResult]) -> Iterator[str]:
+    """The table of cycles, a line each as it comes, then the summary line."""
     from sim_backend.physics import critical_n, phi0_rad
 
-    drive, summary, p = result.drive, result.summary, result.params
+    drive, p = run.drive, run.params
     own = _shape_parameters(drive)
     shape = WAVEFORMS[own.pop("waveform")]
     described = ", ".join(p.text(own[p.name]) for p in shape.parameters)
-    lines = [
+    yield (
         f"{shape.label}: {described}, {drive.direction}; "
         f"load {p.load_kg * 1e3:g} g, preload {p.preload_n:g} N; "
-        f"{len(summary.cycles)} cycles at {result.rate_hz:g} S/s",
-        "",
-        f"{'cycle':>5}  {'step µrad':>10}  {'overshoot µrad':>14}  {'loss µrad':>10}  mode",
-    ]
-    lines += [
-        f"{c.index:>5}  {c.step_rad * 1e6:>10.2f}  {c.overshoot_rad * 1e6:>14.2f}  "
-        f"{c.loss_rad * 1e6:>10.2f}  {c.mode}"
-        for c in summary.cycles
-    ]
-    lines += [
-        "",
+        f"{run.cycles} cycles at {run.rate_hz:g} S/s"
+    )
+    yield ""
+    yield f"{'cycle':>5}  {'step µrad':>10}  {'overshoot µrad':>14}  {'loss µrad':>10}  mode"
+    for c in run.counted(cycles):
+        yield (
+            f"{c.index:>5}  {c.step_rad * 1e6:>10.2f}  {c.overshoot_rad * 1e6:>14.2f}  "
+            f"{c.loss_rad * 1e6:>10.2f}  {c.mode}"
+        )
+    summary = run.summary
+    yield ""
+    yield (
         f"mean step {summary.mean_step_rad * 1e6:.2f} µrad (ideal φ0 "
         f"{phi0_rad(p, drive.amplitude_v) * 1e6:.2f} µrad), "
         f"velocity {summary.mean_velocity_rad_s * 1e3:.2f} mrad/s, mode {summary.mode}; "
-        f"critical n* = {critical_n(p, drive.amplitude_v, drive.rise_s):.2f}",
-    ]
-    return "\n".join(lines)
+        f"critical n* = {critical_n(p, drive.amplitude_v, drive.rise_s):.2f}"
+    )

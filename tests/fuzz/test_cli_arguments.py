@@ -79,8 +79,8 @@ def test_known_bad_arguments_exit_non_zero_in_one_line(
     ("argv", "naming"),
     [
         (["--frequency-hz", "1e-6"], "frequency_hz=1e-06 is not allowed: it must be a number"),
-        (["--frequency-hz", "0.05"], "1e+08 samples over 5 cycle(s)"),  # 20 s periods
-        (["--cycles", "100000000000"], "2e+14 samples"),
+        (["--frequency-hz", "0.05"], "2e+07 samples a period"),  # 20 s periods
+        (["--cycles", "100000000000"], "cycles=100000000000 is not allowed"),
         (["--frequency-hz", "1e-320"], "frequency_hz=1e-320 is not allowed"),  # OverflowError
         (["--amplitude-v", "1e308"], "amplitude_v=1e+308 is not allowed"),  # steps of NaN µrad
         (["--rise-s", "1e-320"], "rise_s=1e-320 is not allowed"),

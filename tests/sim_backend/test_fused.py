@@ -6,6 +6,7 @@ bandwidth. Drives and loads span the motion modes; creep and hysteresis on and o
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
@@ -19,14 +20,15 @@ from sim_backend.physics import FrictionParams, Rotor, Trajectory, phi0_rad
 from sim_backend.physics.spa import SpaResponse
 
 RATE_HZ = 1e6
-FAULTY = {"spa_creep_fraction_per_decade": 0.02, "spa_hysteresis_fraction": 0.12}  # PI's PZT
-CASES = {
+# creep and hysteresis of a PZT shear plate (PI's piezo tutorial, see piezo_faults)
+FAULTY: dict[str, Any] = {"spa_creep_fraction_per_decade": 0.02, "spa_hysteresis_fraction": 0.12}
+CASES: dict[str, tuple[FrictionParams, Waveform]] = {
     "n16 0 g (stick-slip-shoot)": (FrictionParams(), PowerDrive(100.0, 500.0, 16, 1e-3, 20e-6)),
-    "n10 1 g (stick-shoot)": (
+    "n10 1 g": (
         FrictionParams(load_kg=1e-3),
         PowerDrive(100.0, 500.0, 10, 1e-3, 20e-6),
     ),
-    "n4 1 g backward": (
+    "n4 1 g backward (stick-shoot)": (
         FrictionParams(load_kg=1e-3),
         PowerDrive(100.0, 500.0, 4, 1e-3, 20e-6, "backward"),
     ),
@@ -46,6 +48,7 @@ CASES = {
         FrictionParams(load_kg=1e-3, spa_creep_fraction_per_decade=0.02),
         PowerDrive(60.0, 5000.0, 2, 150e-6, 20e-6),
     ),
+    "saw-tooth at 20 kHz (slip-slip)": (FrictionParams(), SawtoothDrive(100.0, 20e3, 0.5)),
 }
 
 
@@ -91,7 +94,7 @@ def test_simulate_equals_the_stages_one_after_the_other(case: str) -> None:
 def test_the_cases_span_the_motion_modes() -> None:
     """Else the fused cycle analysis would not be checked on every branch of its mode."""
     modes = {c.mode for p, d in CASES.values() for c in simulate(p, d, RATE_HZ, 3).summary.cycles}
-    assert {"stick-shoot", "stick-slip-shoot", "stick-slip"} <= modes
+    assert {"stick-shoot", "stick-slip-shoot", "stick-slip", "slip-slip"} <= modes
 
 
 @pytest.mark.parametrize("chunk_samples", [1, 7, 1999, 2001, 1 << 20])
@@ -154,3 +157,15 @@ def test_bench_chain_equals_its_devices_one_after_the_other(faults: bool) -> Non
         assert got == pytest.approx(want, rel=1e-12, abs=1e-18)
     assert fused.amp.low_pass.level == pytest.approx(staged.amp.low_pass.level, rel=1e-12)
     assert fused.sensor.low_pass.level == pytest.approx(staged.sensor.low_pass.level, rel=1e-12)
+
+
+def test_labrig_simulate_streams_a_run_past_the_cap(capsys: pytest.CaptureFixture[str]) -> None:
+    """1.002e7 samples (`simulate` keeps at most 1e7): every cycle printed, then the mean."""
+    from labrig.cli.main import main
+
+    argv = ["--frequency-hz", "50", "--n", "10", "--load-g", "1", "--cycles", "501"]
+    assert main(["simulate", *argv]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = [line.split() for line in lines if line[:5].strip().isdigit()]
+    assert [int(r[0]) for r in rows] == list(range(501))
+    assert len({r[-1] for r in rows}) == 1 and lines[-1].startswith("mean step")  # steady

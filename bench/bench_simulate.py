@@ -1,0 +1,220 @@
+"""The fused chain (issue 17): `simulate` x real time, the simulated bench's device chain and
+the bare integrator in ns per drive sample, the stages one after the other ("before") and
+fused ("after") interleaved in one run.
+
+Run: .venv/bin/python bench/bench_simulate.py [--runs N]
+Prints figures only (medians of N runs, wall and CPU time: CPU time is what a loaded
+machine does not inflate); nothing here asserts on time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from drivers.types import OutputMode, OutputSetup  # noqa: E402
+from labrig.analysis import analyse_cycles  # noqa: E402
+from labrig.config import load_rig  # noqa: E402
+from labrig.rig import sim_bench  # noqa: E402
+from labrig.simulation import LOSS_TOLERANCE, cycle_steps, simulate, simulate_cycles  # noqa: E402
+from labrig.waveforms import PowerDrive  # noqa: E402
+from sim_backend.bench import SimBench  # noqa: E402
+from sim_backend.devices import SimAnalogOutput, SimSensor  # noqa: E402
+from sim_backend.physics import PRESETS, Rotor, phi0_rad  # noqa: E402
+from sim_backend.physics.spa import SpaResponse  # noqa: E402
+
+RATE_HZ = 1e6
+DRIVE_S = 8.0  # of drive, the issue's figure
+DRIVE = PowerDrive(100.0, 500.0, 16, 1e-3, 20e-6)  # Fig. 10's best n at 0 g
+CYCLES = round(DRIVE_S * DRIVE.frequency_hz)
+CHAIN_S = 1.0  # of drive through the devices per timed run
+BLOCK = 10_000  # samples per Rotor.advance, as the bench's 10 ms reads
+
+
+def timed(run: Callable[[], object]) -> tuple[float, float]:
+    """(wall, CPU) seconds of one call."""
+    wall, cpu = time.perf_counter(), time.thread_time()
+    run()
+    return time.perf_counter() - wall, time.thread_time() - cpu
+
+
+def staged_simulate() -> None:
+    """`simulate` as it was before the fusion: the stages one after the other."""
+    params = PRESETS["paper"]
+    volts = DRIVE.samples(RATE_HZ, CYCLES)
+    trajectory = Rotor(params, RATE_HZ).advance(SpaResponse(params, RATE_HZ)(volts))
+    analyse_cycles(
+        trajectory.angle_rad,
+        RATE_HZ,
+        period_samples=DRIVE.period_samples(RATE_HZ),
+        rise_samples=round(DRIVE.rise_s * RATE_HZ),
+        stuck=trajectory.stuck,
+        lag_samples=1,
+        loss_tolerance_rad=LOSS_TOLERANCE * phi0_rad(params, DRIVE.amplitude_v),
+    )
+
+
+def staged_chain(bench: SimBench) -> Callable[[np.ndarray], np.ndarray]:
+    """The bench's chain as it was before the fusion: each device over the block in turn."""
+
+    def chain(daq_v: np.ndarray) -> np.ndarray:
+        spa_v = bench.amp.output(daq_v)
+        angle_rad = bench.rotor.advance(bench.spa(spa_v)).angle_rad
+        bench.spa_v = float(spa_v[-1])
+        return bench.sensor.front_end(angle_rad)
+
+    return chain
+
+
+def device_chain(fused: bool) -> tuple[float, float]:
+    """(wall, CPU) ns per drive sample of the simulated devices run as `labrig run` does:
+    the NI-6733 continuous task fed once, the capaNCDT read in 10 ms blocks (DAQ hold,
+    amplifier, SPA, rotor, sensor sampling, noise and quantisation)."""
+    drive = PowerDrive(100.0, 500.0, 10.0, 1e-3, 20e-6)
+    spa_v = drive.samples(RATE_HZ, round(CHAIN_S * drive.frequency_hz))
+    bench = sim_bench(load_rig(None))
+    if not fused:
+        bench._chain = staged_chain(bench)  # type: ignore[assignment,method-assign]
+    output, sensor = SimAnalogOutput(bench), SimSensor(bench, "capaNCDT")
+    output.configure(OutputSetup(("ao0",), RATE_HZ, OutputMode.CONTINUOUS))
+    output.write(spa_v / 20.0)
+    sensor.start()
+    output.start()
+
+    def reads() -> None:
+        while output.samples_generated < spa_v.size - 20_000:
+            sensor.read(1.0)
+
+    wall, cpu = timed(reads)
+    samples = output.samples_generated
+    return wall / samples * 1e9, cpu / samples * 1e9
+
+
+def bare_integrator() -> tuple[float, float]:
+    params = PRESETS["paper"]
+    x_m = DRIVE.samples(RATE_HZ, round(CHAIN_S * DRIVE.frequency_hz)) * params.stroke_m_per_v
+    rotor = Rotor(params, RATE_HZ)
+
+    def blocks() -> None:
+        for i in range(0, x_m.size, BLOCK):
+            rotor.advance(x_m[i : i + BLOCK])
+
+    wall, cpu = timed(blocks)
+    return wall / x_m.size * 1e9, cpu / x_m.size * 1e9
+
+
+# the command as `labrig` runs it, then its own peak memory on stderr
+_COMMAND = (
+    "import resource, sys; from labrig.cli.main import main; code = main(sys.argv[1:]); "
+    "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
+    "sys.exit(code)"
+)
+
+
+def command(cycles: int) -> tuple[float, float, float]:
+    """`labrig simulate --n 16 --cycles N` in a fresh process, its table to /dev/null: (wall
+    s, CPU s, peak RSS MiB); start-up and numba's cache load included."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    args = ["simulate", "--n", "16", "--cycles", str(cycles)]
+    done = subprocess.run(
+        [sys.executable, "-c", _COMMAND, *args],
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+    return wall, cpu, int(done.stderr.split()[-1]) / 1024
+
+
+def median_pair(pairs: Sequence[tuple[float, ...]], i: int) -> float:
+    return statistics.median(p[i] for p in pairs)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=5)
+    runs = parser.parse_args().runs
+    params = PRESETS["paper"]
+    cases: dict[str, Callable[[], object]] = {
+        "before: stages one after the other": staged_simulate,
+        "after: simulate (trajectory kept)": lambda: simulate(params, DRIVE, RATE_HZ, CYCLES),
+        "after: simulate_cycles (streamed)": lambda: list(
+            simulate_cycles(params, DRIVE, RATE_HZ, CYCLES)
+        ),
+        "after: cycle_steps": lambda: cycle_steps(params, DRIVE, RATE_HZ, CYCLES),
+    }
+    for case in cases.values():  # numba caches loaded, imports done
+        timed(case)
+    device_chain(True), device_chain(False), bare_integrator()
+    print(f"load before: {os.getloadavg()[0]:.1f} (1 min), {os.cpu_count()} logical CPUs")
+
+    simulate_times: dict[str, list[tuple[float, float]]] = {name: [] for name in cases}
+    chain: dict[bool, list[tuple[float, float]]] = {False: [], True: []}
+    bare: list[tuple[float, float]] = []
+    for _ in range(runs):  # interleaved, so the load falls on all alike
+        for name, case in cases.items():
+            simulate_times[name].append(timed(case))
+        for is_fused in (False, True):
+            chain[is_fused].append(device_chain(is_fused))
+        bare.append(bare_integrator())
+    commands = {n: [command(n) for _ in range(max(3, runs // 2))] for n in (CYCLES, 10 * CYCLES)}
+    print(f"load after: {os.getloadavg()[0]:.1f} (1 min)")
+
+    print(
+        f"\nsimulate, n = 16 at 0 g, {DRIVE_S:g} s of drive at {RATE_HZ / 1e6:g} MS/s "
+        f"({CYCLES} cycles, {CYCLES * DRIVE.period_samples(RATE_HZ) / 1e6:g} M samples), "
+        f"median of {runs}:"
+    )
+    base_wall = median_pair(simulate_times["before: stages one after the other"], 0)
+    base_cpu = median_pair(simulate_times["before: stages one after the other"], 1)
+    for name, pairs in simulate_times.items():
+        wall, cpu = median_pair(pairs, 0), median_pair(pairs, 1)
+        print(
+            f"  {name:38} wall {wall * 1e3:7.1f} ms = {DRIVE_S / wall:6.1f}x real time; "
+            f"CPU {cpu * 1e3:7.1f} ms = {DRIVE_S / cpu:6.1f}x real time "
+            f"(x{base_wall / wall:.1f} / x{base_cpu / cpu:.1f} on before)"
+        )
+    print(f"\nns per drive sample, median of {runs} (wall / CPU):")
+    staged = (median_pair(chain[False], 0), median_pair(chain[False], 1))
+    fused = (median_pair(chain[True], 0), median_pair(chain[True], 1))
+    rotor = (median_pair(bare, 0), median_pair(bare, 1))
+    print(f"  device chain, before (stages):   {staged[0]:6.1f} / {staged[1]:6.1f}")
+    print(
+        f"  device chain, after (fused):     {fused[0]:6.1f} / {fused[1]:6.1f}  "
+        f"(x{staged[0] / fused[0]:.1f} / x{staged[1] / fused[1]:.1f} faster)"
+    )
+    print(
+        f"  bare integrator (Rotor.advance): {rotor[0]:6.1f} / {rotor[1]:6.1f}  "
+        f"(the fused chain costs x{fused[0] / rotor[0]:.1f} / x{fused[1] / rotor[1]:.1f} of it)"
+    )
+    print("\n`labrig simulate --n 16 --cycles N` in a fresh process (start-up included):")
+    for n, results in commands.items():
+        wall, cpu = median_pair(results, 0), median_pair(results, 1)
+        drive_s = n / DRIVE.frequency_hz
+        peak = max(r[2] for r in results)
+        print(
+            f"  {n:6} cycles ({drive_s:4g} s of drive): wall {wall:5.2f} s = "
+            f"{drive_s / wall:6.1f}x real time, CPU {cpu:5.2f} s = {drive_s / cpu:6.1f}x; "
+            f"peak RSS {peak:.0f} MiB"
+        )
+
+
+if __name__ == "__main__":
+    main()
