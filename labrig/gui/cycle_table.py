@@ -10,6 +10,7 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QAbstractItemView, QTableWidget, QTableWidgetItem, QWidget
 
 from labrig.analysis.steps import CYCLE_COLUMNS, Column, CycleResult
+from labrig.gui import table_tools
 
 MAX_ROWS = 10_000  # a long run's cycles beyond this are in the file (export --data steps)
 _SHOWN = {"rad": ("µrad", 1e6)}  # a step is ~100 µrad: shown so, as everywhere in the GUI
@@ -36,8 +37,11 @@ class CycleTable(QTableWidget):
         self.verticalHeader().hide()
         self.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
         self.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
-        self.setWordWrap(False)
+        table_tools.watch(self, on_copy=self.copy)  # columns fitted, Ctrl+C copies rows
         self.show_cycles(())
+
+    def copy(self) -> None:
+        table_tools.copy(self)
 
     def show_cycles(self, cycles: Sequence[CycleResult]) -> None:
         columns = list(CYCLE_COLUMNS)  # as declared now, derived columns included
@@ -56,4 +60,6 @@ class CycleTable(QTableWidget):
                 item = QTableWidgetItem(cell(column, column.of(cycle)))
                 if column.dtype.kind in "fi":
                     item.setTextAlignment(right)
+                item.setToolTip(item.text())
                 self.setItem(r, c, item)
+        table_tools.fit_columns(self)  # every column in view, headers wrapped

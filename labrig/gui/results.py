@@ -22,24 +22,33 @@ from PySide6.QtWidgets import (
 from labrig.cli.progress import describe
 from labrig.engine import PointResult
 from labrig.gui import table_tools
+from labrig.gui.live_plots import value_label
 from labrig.run_state import end_text
 
+# Short headers, units in them, the longer word in each tooltip: at 1280×800 the table has
+# ~400 px, and every column must show its text whole (wrapped, never elided)
 COLUMNS = (
+    "#",
     "point",
-    "parameters",
-    "step (µrad)",
-    "± (µrad)",
-    "velocity (mrad/s)",
+    "step\n(µrad)",
+    "±\n(µrad)",
+    "v\n(mrad/s)",  # on two lines: Qt would break "(mrad/" "s)"
     "mode",
     "cycles",
     "status",
 )
 TOOLTIPS = {
-    "step (µrad)": "mean step of the point's cycles",
-    "± (µrad)": "standard deviation of the steps",
-    "velocity (mrad/s)": "mean step × drive frequency",
-    "mode": "the most frequent motion mode of its cycles",
+    "#": "the point's number in the sequence",
+    "point": "the point's swept values: loads in g, preloads in N (the cell's tooltip: in SI)",
+    "step\n(µrad)": "mean step of the point's cycles",
+    "±\n(µrad)": "standard deviation of the steps",
+    "v\n(mrad/s)": "velocity: mean step × drive frequency",
+    "mode": "the point's motion mode: its cycles' most frequent, the slip at the end of the "
+    "rise decided from the average of all its cycles (docs/physics.md)",
+    "cycles": "cycles measured",
+    "status": "how the point's run ended",
 }
+NUMBERS = (0, 2, 3, 4, 6)  # right-aligned, on one line
 
 
 class ResultsPanel(QWidget):
@@ -99,7 +108,7 @@ class ResultsPanel(QWidget):
         s = result.summary
         cells = (
             str(number),
-            describe(result),
+            swept_text(result),
             f"{s.mean_step_rad * 1e6:.2f}",
             f"{s.std_step_rad * 1e6:.2f}",
             f"{s.mean_velocity_rad_s * 1e3:.2f}",
@@ -111,9 +120,9 @@ class ResultsPanel(QWidget):
         self.table.insertRow(row)
         for c, text in enumerate(cells):
             item = QTableWidgetItem(text)
-            if c in (0, 2, 3, 4, 6):
+            if c in NUMBERS:
                 item.setTextAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
-            item.setToolTip(text)  # the whole text where a narrow column elides it
+            item.setToolTip(describe(result) if c == 1 else text)
             self.table.setItem(row, c, item)
         table_tools.fit_columns(self.table)
         self.table.scrollToBottom()
@@ -142,3 +151,20 @@ class ResultsPanel(QWidget):
         window = self.window()
         if isinstance(window, QMainWindow):
             window.statusBar().showMessage(text, 10_000)
+
+
+def swept_text(result: PointResult) -> str:
+    """The point's swept values, short: "1.5 g, n = 32" (the unit says which is the load),
+    each on one line."""
+
+    def short(name: str, value: float | str) -> str:
+        if name == "load_kg" and not isinstance(value, str):
+            return f"{value * 1e3:g} g"
+        if name == "preload_n" and not isinstance(value, str):
+            return f"{value:g} N"
+        return value_label(name, value)
+
+    swept = result.plan.point.swept
+    # a line breaks between values only: "0.5 g," / "n = 16", never "n" / "= 16"
+    values = (short(k, v).replace(" ", table_tools.NO_BREAK) for k, v in swept.items())
+    return ", ".join(values) or "(no sweep)"

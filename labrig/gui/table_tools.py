@@ -10,15 +10,17 @@ from __future__ import annotations
 import csv
 import io
 import os
+import re
 from collections.abc import Callable
 from pathlib import Path
 
 from PySide6.QtCore import QEvent, QObject, Qt
 from PySide6.QtGui import QKeyEvent, QKeySequence
-from PySide6.QtWidgets import QApplication, QHeaderView, QTableWidget
+from PySide6.QtWidgets import QApplication, QHeaderView, QStyle, QTableWidget
 
 MIN_COLUMN_PX = 36  # a squeezed column still shows a few characters
-CELL_PADDING_PX = 12  # the cell's margins and grid line around its text
+NO_BREAK = "\u00a0"  # a space a cell's text keeps on one line ("n = 16"); exported as a space
+_BREAKS = re.compile(r"[ \t\n]+|(?<=-)")  # where Qt wraps a line: at spaces, after hyphens
 
 
 def header(table: QTableWidget) -> list[str]:
@@ -30,12 +32,13 @@ def header(table: QTableWidget) -> list[str]:
 
 
 def cells(table: QTableWidget, rows: list[int] | None = None) -> list[list[str]]:
-    """The text of each cell of ``rows`` (default every row), in the table's order."""
+    """The text of each cell of ``rows`` (default every row), in the table's order, with
+    plain spaces for `NO_BREAK` ones."""
     chosen = range(table.rowCount()) if rows is None else rows
 
     def text(r: int, c: int) -> str:
         item = table.item(r, c)
-        return item.text() if item is not None else ""
+        return item.text().replace(NO_BREAK, " ") if item is not None else ""
 
     return [[text(r, c) for c in range(table.columnCount())] for r in chosen]
 
@@ -74,7 +77,7 @@ def copy(table: QTableWidget) -> int:
 
 class _Watch(QObject):
     """Ctrl+C on the table copies rows (the view alone copies one cell); a new viewport
-    width fits the columns again."""
+    width, or the table shown, fits the columns again."""
 
     def __init__(self, table: QTableWidget, on_copy: Callable[[], None]) -> None:
         super().__init__(table)
@@ -83,7 +86,9 @@ class _Watch(QObject):
         table.viewport().installEventFilter(self)
 
     def eventFilter(self, watched: QObject, event: QEvent) -> bool:  # noqa: N802 (Qt's name)
-        if event.type() == QEvent.Type.Resize and watched is self.table.viewport():
+        resized = event.type() == QEvent.Type.Resize and watched is self.table.viewport()
+        # shown: a hidden tab's table was fitted to the width it had hidden
+        if resized or (event.type() == QEvent.Type.Show and watched is self.table):
             fit_columns(self.table)
         elif (
             event.type() in (QEvent.Type.KeyPress, QEvent.Type.ShortcutOverride)
@@ -104,21 +109,27 @@ def watch(table: QTableWidget, on_copy: Callable[[], None]) -> None:
 
 def fit_columns(table: QTableWidget) -> None:
     """Every column as wide as its widest cell or header, unless together they exceed the
-    viewport: then the widest are narrowed to one common width and their text wraps onto
-    more lines (rows grow to fit it), not below their longest word while the room allows;
-    past that a word is elided (the cell's tooltip has it whole). Narrow columns (the
-    numbers) keep their width. The user may still drag a column wider."""
+    viewport: then text wraps onto as few lines as the room allows (each column at least as
+    wide as its cells need to take at most that many lines, rows growing to fit), and the
+    room left widens the widest columns to one common width; not below their longest word
+    while the room allows, past that a word is elided (the cell's tooltip has it whole).
+    The user may still drag a column wider."""
     heading = table.horizontalHeader()
     heading.setSectionResizeMode(QHeaderView.ResizeMode.Interactive)
     heading.setStretchLastSection(False)
     heading.setDefaultAlignment(Qt.AlignmentFlag.AlignCenter | Qt.TextFlag.TextWordWrap)
     table.setWordWrap(True)
     columns = range(table.columnCount())
-    wanted = [max(table.sizeHintForColumn(c), heading.sectionSizeHint(c)) for c in columns]
+    least = heading.minimumSectionSize()  # Qt widens a narrower column to this
+    wanted = [max(table.sizeHintForColumn(c), heading.sectionSizeHint(c), least) for c in columns]
     room = table.viewport().width()
-    floors = [min(_longest_word_px(table, c), w) for c, w in zip(columns, wanted, strict=True)]
+    floors = [
+        max(min(longest_word_px(table, c), w), least) for c, w in zip(columns, wanted, strict=True)
+    ]
     if sum(floors) > room:  # even one word a line is too wide: the longest words give way
         floors = capped(floors, room)
+    else:
+        floors = _fewest_lines(table, floors, wanted, room)
     fitted = capped(wanted, room, floors)
     for c, width in zip(columns, fitted, strict=True):
         table.setColumnWidth(c, width)
@@ -127,10 +138,92 @@ def fit_columns(table: QTableWidget) -> None:
     heading.setMinimumHeight(_header_height(table))
 
 
-def _longest_word_px(table: QTableWidget, column: int) -> int:
-    texts = [t[column] for t in cells(table)] + [header(table)[column]]
-    words = [w for t in texts for w in t.split()] or [""]
-    return max(table.fontMetrics().horizontalAdvance(w) for w in words) + CELL_PADDING_PX
+MAX_LINES = 4  # more lines than this a row: the longest word is the floor instead
+
+
+def _fewest_lines(
+    table: QTableWidget, floors: list[int], wanted: list[int], room: int
+) -> list[int]:
+    """The columns' widths for which every cell takes at most k lines, for the fewest k
+    that fits ``room`` (``floors`` if none up to `MAX_LINES` does)."""
+    metrics, padding = table.fontMetrics(), cell_padding_px(table)
+    advance: dict[str, int] = {}
+
+    def px(piece: str) -> int:
+        if piece not in advance:
+            advance[piece] = metrics.horizontalAdvance(piece)
+        return advance[piece]
+
+    texts = [  # the distinct ones that can wrap: one piece takes one line at any width
+        sorted({t for r in range(table.rowCount()) if len(words(t := _text(table, r, c))) > 1})
+        for c in range(table.columnCount())
+    ]
+
+    def width_for(c: int, lines: int) -> int:
+        low, high = floors[c], max(floors[c], wanted[c])  # high: one line each
+        while low < high:
+            mid = (low + high) // 2
+            if all(lines_at(t, mid - padding, px) <= lines for t in texts[c]):
+                high = mid
+            else:
+                low = mid + 1
+        return low
+
+    for lines in range(1, MAX_LINES + 1):
+        widths = [width_for(c, lines) for c in range(table.columnCount())]
+        if sum(widths) <= room:
+            return widths
+    return floors
+
+
+def _text(table: QTableWidget, row: int, column: int) -> str:
+    item = table.item(row, column)
+    return item.text() if item is not None else ""
+
+
+def lines_at(text: str, room_px: int, px: Callable[[str], int]) -> int:
+    """How many lines ``text`` takes wrapped to ``room_px`` as Qt wraps a cell: greedily, at
+    spaces (the space dropped at a break) and after hyphens; ``px`` gives a piece's width."""
+    lines, width = 1, 0
+    space = px(" ")
+    for chunk in text.split(" "):
+        for j, piece in enumerate(words(chunk) or [""]):
+            gap = space if j == 0 and width else 0
+            if width and width + gap + px(piece) > room_px:
+                lines, width = lines + 1, px(piece)
+            else:
+                width += gap + px(piece)
+    return lines
+
+
+def words(text: str) -> list[str]:
+    """The pieces a wrapped line never breaks (Qt's breaks: spaces, after a hyphen)."""
+    return [w for w in _BREAKS.split(text) if w]
+
+
+def cell_padding_px(table: QTableWidget) -> int:
+    """A cell's width around its text: Qt's item delegate keeps (focus frame margin + 1)
+    each side, and the grid line takes one."""
+    margin = table.style().pixelMetric(QStyle.PixelMetric.PM_FocusFrameHMargin, None, table)
+    return 2 * (margin + 1) + 1
+
+
+def header_padding_px(table: QTableWidget) -> int:
+    """A header section's width around its label: the header margin each side (the label's
+    rect, `QStyle.SE_HeaderLabel`), and a pixel each side for the section's line."""
+    heading = table.horizontalHeader()
+    return 2 * heading.style().pixelMetric(QStyle.PixelMetric.PM_HeaderMargin, None, heading) + 2
+
+
+def longest_word_px(table: QTableWidget, column: int) -> int:
+    """The column's narrowest width without eliding a word of its cells or its header."""
+    metrics, heading = table.fontMetrics(), table.horizontalHeader().fontMetrics()
+    texts = [table.item(r, column) for r in range(table.rowCount())]
+    cell_px = max(
+        (metrics.horizontalAdvance(w) for t in texts if t for w in words(t.text())), default=0
+    )
+    header_px = max((heading.horizontalAdvance(w) for w in words(header(table)[column])), default=0)
+    return max(cell_px + cell_padding_px(table), header_px + header_padding_px(table))
 
 
 def _header_height(table: QTableWidget) -> int:
@@ -138,10 +231,10 @@ def _header_height(table: QTableWidget) -> int:
     metrics = table.horizontalHeader().fontMetrics()
     lines = 1
     for c, label in enumerate(header(table)):
-        room = max(table.columnWidth(c) - CELL_PADDING_PX, 1)
+        room = max(table.columnWidth(c) - header_padding_px(table), 1)
         rect = metrics.boundingRect(0, 0, room, 10_000, Qt.TextFlag.TextWordWrap, label)
         lines = max(lines, round(rect.height() / metrics.lineSpacing()))
-    return lines * metrics.lineSpacing() + CELL_PADDING_PX
+    return lines * metrics.lineSpacing() + 2 * header_padding_px(table)
 
 
 def capped(widths: list[int], room: int, floors: list[int] | None = None) -> list[int]:

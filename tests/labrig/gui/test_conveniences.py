@@ -16,14 +16,15 @@ import pyqtgraph as pg
 import pytest
 from PySide6.QtCore import QPoint, QPointF, QRectF, Qt
 from PySide6.QtGui import QImage
-from PySide6.QtWidgets import QApplication, QFileDialog, QMessageBox, QStyle
+from PySide6.QtWidgets import QApplication, QFileDialog, QMessageBox, QStyle, QTableWidget
 from pytestqt.qtbot import QtBot
 
 import labrig.recording
 from labrig.gui import plot_tools, table_tools
+from labrig.gui import results as results_module
 from labrig.gui.app import GuiOptions, _start_rig
 from labrig.gui.figures import laid_out
-from labrig.gui.live_plots import STEP_LEGEND_ROWS
+from labrig.gui.live_plots import STEP_POINTS_SHOWN
 from labrig.gui.rig_panel import Output
 from labrig.gui.window import DEFAULT_SIZE, MainWindow
 from labrig.reproduce import Curve, Figure, Panel
@@ -61,6 +62,10 @@ def run_sweep(qtbot: QtBot, window: MainWindow, tmp_path: Path) -> None:
     """Fig. 10 in small: two loads × three n, four cycles each."""
     path = tmp_path / "fig10-small.toml"
     path.write_text(SWEEP, encoding="utf-8")
+    run_sweep_file(qtbot, window, path)
+
+
+def run_sweep_file(qtbot: QtBot, window: MainWindow, path: Path) -> None:
     assert window.open_sequence(path)
     with qtbot.waitSignal(window.run_done, timeout=RUN_TIMEOUT_MS) as done:
         assert window.start_run()
@@ -191,8 +196,10 @@ def test_the_step_plot_exports_each_point_as_a_series(
     with (tmp_path / "steps.csv").open(encoding="utf-8") as f:
         rows = list(csv.reader(f))
     assert rows[0] == ["series", "cycle of the run", "step (µrad)"]
-    assert [float(r[2]) for r in rows[1:]] == pytest.approx(window.live.step_values_urad())
-    assert rows[1][0] == "1: load 0 g, n = 4" and rows[-1][0] == "6: load 1 g, n = 16"
+    # what is plotted: the newest points' cycles (4 each), each point a series
+    shown = window.live.step_values_urad()[-4 * STEP_POINTS_SHOWN :]
+    assert [float(r[2]) for r in rows[1:]] == pytest.approx(shown)
+    assert rows[1][0] == "4: load 1 g, n = 4" and rows[-1][0] == "6: load 1 g, n = 16"
 
 
 # --- the results table ----------------------------------------------------------------------
@@ -239,20 +246,85 @@ def test_the_results_table_fits_at_1280x800(
     assert sum(widths) <= table.viewport().width()
     assert table.horizontalScrollBar().maximum() == 0  # nothing to scroll to: all in view
     assert sum(wanted) > table.viewport().width()  # it had to be fitted: the test can fail
-    # the numbers whole, on one line; longer text wraps (its row tall enough) or, where one
-    # word is wider than its column, is elided with the whole text in the cell's tooltip
-    metrics = table.fontMetrics()
+    assert_no_text_elided(table)
+    for c in results_module.NUMBERS:  # point, step, ±, velocity, cycles: on one line
+        assert widths[c] >= table.sizeHintForColumn(c), c
+
+
+def assert_no_text_elided(table: QTableWidget) -> None:
+    """Every cell and header whole: each piece Qt cannot break (a word, or the part of one up
+    to a hyphen) narrower than its column less the delegate's margins, and each row and the
+    header tall enough for the text wrapped to that width (fontMetrics against the widths)."""
+    metrics, header_metrics = table.fontMetrics(), table.horizontalHeader().fontMetrics()
     frame_px = table.style().pixelMetric(QStyle.PixelMetric.PM_FocusFrameHMargin)
     text_margins_px = 2 * (frame_px + 1)  # as Qt's item delegate lays out a cell's text
+    header_margin_px = table.style().pixelMetric(QStyle.PixelMetric.PM_HeaderMargin)
+    wrap = Qt.TextFlag.TextWordWrap
+    for c, label in enumerate(table_tools.header(table)):
+        room = table.columnWidth(c) - 2 * header_margin_px
+        for word in table_tools.words(label):
+            assert header_metrics.horizontalAdvance(word) <= room, (label, word)
+        needed = header_metrics.boundingRect(0, 0, room, 10_000, wrap, label)
+        assert needed.height() <= table.horizontalHeader().height(), label
     for r in range(table.rowCount()):
         for c in range(table.columnCount()):
             item = table.item(r, c)
-            assert item is not None and item.toolTip() == item.text()
-            room = widths[c] - text_margins_px
-            needed = metrics.boundingRect(0, 0, room, 10_000, Qt.TextFlag.TextWordWrap, item.text())
+            assert item is not None and item.toolTip()
+            room = table.columnWidth(c) - text_margins_px
+            for word in table_tools.words(item.text()):
+                assert metrics.horizontalAdvance(word) <= room, (r, c, item.text(), word)
+            needed = metrics.boundingRect(0, 0, room, 10_000, wrap, item.text())
             assert needed.height() <= table.rowHeight(r), (r, c, item.text())
-            if c in (0, 2, 3, 4, 6):  # point, step, ±, velocity, cycles
-                assert widths[c] >= table.sizeHintForColumn(c), (c, item.text())
+
+
+def test_the_results_table_fits_the_longest_mode_and_a_second_sweeps_parameters(
+    qtbot: QtBot, window: MainWindow, tmp_path: Path
+) -> None:
+    """The widest texts a run writes: "near n* (not resolved)", three swept values, a
+    failed point's reason; at 1280×800 still nothing elided and nothing to scroll to."""
+    at_1280x800(window)
+    window.tabs.setCurrentWidget(window.results)
+    results = window.results
+    path = tmp_path / "wide.toml"
+    path.write_text(
+        "[drive]\nn = 16\n[run]\ncycles = 4\n[sweep]\nmode = 'grid'\n"
+        "load_kg = [0.25e-3]\npreload_n = [0.07]\nn = [16]\n",
+        encoding="utf-8",
+    )
+    run_sweep_file(qtbot, window, path)
+    (row,) = results.rows()
+    assert row[1] == "0.25 g, 0.07 N, n = 16"
+    assert results.table.item(0, 1).toolTip() == "load_kg=0.00025, preload_n=0.07, n=16"
+    table = results.table
+    # the longest mode and status texts, as a run would write them
+    table.item(0, 5).setText("near n* (not resolved)")
+    table.item(0, 7).setText("failed: sensor: out of range since 0.52 s (check the target)")
+    table_tools.fit_columns(table)
+    QApplication.processEvents()
+    assert table.horizontalScrollBar().maximum() == 0
+    assert_no_text_elided(table)
+
+
+def test_the_browsers_cycle_table_fits_at_1280x800(
+    qtbot: QtBot, window: MainWindow, tmp_path: Path
+) -> None:
+    """The recorded run's cycles: every per-cycle column in view, no header or cell elided,
+    and Ctrl+C copies the selected cycles."""
+    at_1280x800(window)
+    run_sweep(qtbot, window, tmp_path)
+    browser = window.browser
+    assert browser.open_file(window.results.path)
+    window.tabs.setCurrentWidget(browser)
+    browser.runs.setCurrentItem(browser.runs.topLevelItem(5))
+    QApplication.processEvents()
+    table = browser.cycle_table
+    assert table.rowCount() == 4 and table.horizontalScrollBar().maximum() == 0
+    assert_no_text_elided(table)
+    table.selectRow(1)
+    table.setFocus()
+    qtbot.keyClick(table, Qt.Key.Key_C, Qt.KeyboardModifier.ControlModifier)
+    pasted = list(csv.reader(io.StringIO(QApplication.clipboard().text()), delimiter="\t"))
+    assert pasted[0][:3] == ["index", "start (s)", "step (µrad)"] and pasted[1][0] == "1"
 
 
 def test_capping_cuts_only_the_widest_columns() -> None:
@@ -323,11 +395,16 @@ def test_the_live_legends_never_cover_data(
     assert [label.text for _, label in sweep.legend.items] == ["load 0 g", "load 1 g"]
     steps = window.live.step_plot.getPlotItem()
     assert_legend_clear_of_data(steps)
-    # one colour per point; the newest named, in as many rows as the plot can spare
+    # one colour per point, the newest points shown, every curve shown named in the legend
     names = [label.text for _, label in steps.legend.items]
-    columns = steps.legend.columnCount
-    assert len(names) == min(6, STEP_LEGEND_ROWS * columns)
-    assert names[-1] == "6: load 1 g, n = 16" and names[-2] == "5: load 1 g, n = 10"
+    shown = [c.name() for c in steps.listDataItems()]
+    assert names == shown == ["4: load 1 g, n = 4", "5: load 1 g, n = 10", "6: load 1 g, n = 16"]
+    assert len(shown) == STEP_POINTS_SHOWN < 6
+    assert steps.titleLabel.text == f"steps, last {STEP_POINTS_SHOWN} points"
+    assert len(window.live.step_values_urad()) == 6 * 4  # every point's steps kept
+    # the view holds the points shown, not the room of the ones taken out
+    (x0, _), _ = steps.getViewBox().viewRange()
+    assert x0 > 12 * 0.9  # cycles 13-24 are shown, of 24
 
 
 def test_the_reproduced_figures_legends_are_under_the_axes() -> None:
