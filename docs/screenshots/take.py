@@ -1,6 +1,7 @@
 """The screenshots of docs/gui.md that need more than `labrig gui --autorun --screenshot`:
 paper-fig10.toml on the simulated bench (unpaced) at 1280×800, offscreen, the crosshair over
-the sweep plot, then the results table.
+the sweep plot, then the results table, then the file browser on the recording with the
+cycle table of the 0 g, n = 16 run.
 
     .venv/bin/python docs/screenshots/take.py
 """
@@ -63,6 +64,16 @@ def main() -> int:
     window.results.table.scrollToTop()
     settle()
     save_screenshot(window, OUT / "results.png")
+
+    path = window.results.path
+    assert path is not None
+    window.browser.open_file(path)
+    window.tabs.setCurrentWidget(window.browser)
+    run = window.browser.runs.topLevelItem(11)  # run 12: 0 g, n = 16, just past n*
+    window.browser.runs.setCurrentItem(run)
+    window.browser.runs.scrollToItem(run)
+    settle()
+    save_screenshot(window, OUT / "browser.png")
     window.close()
     return 0
 

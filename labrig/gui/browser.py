@@ -120,7 +120,7 @@ class Browser(QWidget):
             split.addWidget(plot)
         self.cycle_table = CycleTable()  # the run's cycles, a column per CYCLE_COLUMNS entry
         split.addWidget(self.cycle_table)
-        split.setSizes([150, 200, 200, 150, 120])
+        split.setSizes([110, 160, 170, 130, 190])  # the table: a few cycles' rows in view
         top = QHBoxLayout()
         top.addWidget(self.open_button)
         top.addWidget(self.reload_button)

@@ -46,7 +46,12 @@ DRIVE_POINTS = 2_000_000  # 2 s at 1 MS/s
 SENSOR_POINTS = 2_000_000  # 20 s at 100 kS/s
 WINDOWS_S = (0.01, 0.1, 1.0, 10.0)
 MAX_STEP_SYMBOLS = 400
-STEP_LEGEND_ROWS = 3  # the newest points the legend names: more rows would squeeze the plot
+# The step plot shows the cycles of the newest points only, each named in its legend: more
+# legend rows would squeeze the plot, and colours repeat past the palette (every point's mean
+# stays in the sweep plot)
+STEP_POINTS_SHOWN = 3
+STEP_TITLE = "step of each cycle"
+STEP_TITLE_LAST = "steps, last {} points"  # short: the plot is half the tab's width
 TIME_LABEL = "time since the run started (s)"
 
 
@@ -108,9 +113,9 @@ class LivePlots(QWidget):
             "rotor, as measured", TIME_LABEL, "displacement (µm)", right=self.angle_axis
         )
         self.rotor_plot.setXLink(self.drive_plot)
-        self.step_plot = new_plot("step of each cycle", "cycle of the run", "step (µrad)")
+        self.step_plot = new_plot(STEP_TITLE, "cycle of the run", "step (µrad)")
         self.sweep_plot = new_plot("mean step of each point", "point", "mean step (µrad)")
-        self.step_legend = legend_below(self.step_plot.getPlotItem(), max_rows=STEP_LEGEND_ROWS)
+        self.step_legend = legend_below(self.step_plot.getPlotItem())
         self.sweep_legend = legend_below(self.sweep_plot.getPlotItem())
         for plot in (self.drive_plot, self.rotor_plot):
             plot.getPlotItem().getViewBox().disableAutoRange()  # the frame sets the ranges
@@ -171,6 +176,7 @@ class LivePlots(QWidget):
         """A new run of a sequence: clear, and choose the sweep plot's axes."""
         self.clear()
         self._point_names.clear()
+        self.step_plot.getPlotItem().setTitle(STEP_TITLE, size="10pt")
         self._sweep_x = swept_names[-1] if swept_names else ""
         self.sweep_plot.getPlotItem().setLabel("bottom", self._sweep_x or "point")
         title = f"mean step vs {self._sweep_x}" if self._sweep_x else "mean step of each point"
@@ -289,6 +295,11 @@ class LivePlots(QWidget):
 
     def _step_curve(self, point: int) -> None:
         if point not in self._step_curves:
+            for old in sorted(self._step_curves)[: len(self._step_curves) - STEP_POINTS_SHOWN + 1]:
+                self.step_plot.removeItem(self._step_curves.pop(old))  # and from its legend
+                self._dirty_steps.discard(old)
+                title = STEP_TITLE_LAST.format(STEP_POINTS_SHOWN)
+                self.step_plot.getPlotItem().setTitle(title, size="10pt")
             colour = PALETTE[(point - 1) % len(PALETTE)]
             self._step_curves[point] = self.step_plot.plot(
                 pen=pg.mkPen(colour, width=1),
