@@ -21,14 +21,17 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from drivers.errors import LabrigError
 from drivers.types import SampleBlock, SampleStatus
-from labrig.config import RigConfig
 from labrig.drive_source import DriveBlock, StreamTime
-from labrig.sequence import DriveSpec, RunSpec, Sequence
+
+if TYPE_CHECKING:  # `labrig --help` reads WHERE_WINDOW_S: the config package is not for it
+    from labrig.config import RigConfig
+    from labrig.sequence import Sequence
 
 WHERE_WINDOW_S = 0.05  # `labrig where` averages this long: 5000 samples at 100 kS/s
 WHERE_SETTLE_S = 0.005  # after the start, before the window (the sensor's filter settles)
@@ -144,6 +147,8 @@ def command_sequence(rig_path: Path | None, what: str) -> Sequence:
     move's stick-slip cycle, planned and preflighted by the engine before any output), no
     settle (the source rests as it needs). Its text, recorded with the run, says ``what``
     the run is on its first line and loads as that same sequence."""
+    from labrig.sequence import DriveSpec, RunSpec, Sequence
+
     lines = [f"# {what}"]
     if rig_path is not None:
         lines.append(f"rig = {json.dumps(str(rig_path.resolve()))}")
