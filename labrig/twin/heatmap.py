@@ -91,22 +91,22 @@ def render_png(m: HeatMap, out: Path) -> None:
     pg.setConfigOptions(background="w", foreground="k", antialias=True)
     app = pg.mkQApp()
     layout = pg.GraphicsLayoutWidget(size=IMAGE_PX)
-    title = f"{m.result} ({m.units[2]})" + (
-        f", mean over {', '.join(m.others)}" if m.others else ""
-    )
+    (x_unit, x_scale), (y_unit, y_scale), (z_unit, z_scale) = (_shown(u) for u in m.units)
+    title = f"{m.result} ({z_unit})" + (f", mean over {', '.join(m.others)}" if m.others else "")
     plot = layout.addPlot(row=0, col=0, title=title)
-    plot.setLabel("bottom", _label(m.x_name, m.units[0]))
-    plot.setLabel("left", _label(m.y_name, m.units[1]))
-    finite = m.cells[np.isfinite(m.cells)]
+    plot.setLabel("bottom", _label(m.x_name, x_unit))
+    plot.setLabel("left", _label(m.y_name, y_unit))
+    cells = m.cells * z_scale
+    finite = cells[np.isfinite(cells)]
     levels = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     cmap = pg.colormap.get("viridis")
     # a mesh on the bin edges: the cells of a log grid are drawn at their own widths; a
     # cell no point fell in (NaN) is not drawn
-    xx, yy = np.meshgrid(m.x_edges, m.y_edges, indexing="ij")
-    mesh = pg.PColorMeshItem(xx, yy, m.cells, colorMap=cmap, levels=levels)
+    xx, yy = np.meshgrid(m.x_edges * x_scale, m.y_edges * y_scale, indexing="ij")
+    mesh = pg.PColorMeshItem(xx, yy, cells, colorMap=cmap, levels=levels, antialiasing=False)
     plot.addItem(mesh)
     bar = pg.ColorBarItem(
-        values=levels, colorMap=cmap, label=_label(m.result, m.units[2]), interactive=False
+        values=levels, colorMap=cmap, label=_label(m.result, z_unit), interactive=False
     )
     bar.setImageItem(mesh, insert_in=plot)
     layout.show()
@@ -115,6 +115,15 @@ def render_png(m: HeatMap, out: Path) -> None:
     exporter.parameters()["width"] = IMAGE_PX[0]
     exporter.export(str(out))
     layout.close()
+
+
+# The file is SI; the figure shows the units the paper's figures use (and pyqtgraph then
+# adds no "x0.001" of its own to an axis)
+SHOWN = {"rad": ("µrad", 1e6), "rad/s": ("mrad/s", 1e3), "kg": ("g", 1e3), "s": ("ms", 1e3)}
+
+
+def _shown(units: str) -> tuple[str, float]:
+    return SHOWN.get(units, (units, 1.0))
 
 
 def _label(name: str, units: str) -> str:
