@@ -198,14 +198,25 @@ def _run_data(run: Run, config: RigConfig, base: FrictionParams, bench: SimBench
     spread = float(measured.std(ddof=1) / math.sqrt(measured.size)) if measured.size > 1 else 0.0
     return RunData(
         number=run.number,
-        load_kg=float(run.parameters.get("load_kg", base.load_kg)),
-        preload_n=float(run.parameters.get("preload_n", base.preload_n)),
+        load_kg=_mechanical(run, "load_kg", base.load_kg),
+        preload_n=_mechanical(run, "preload_n", base.preload_n),
         drive=drive,
         spa_v=spa_v,
         rate_hz=rate_hz,
         step_rad=mean,
         sigma_rad=max(spread, MODEL_FLOOR * abs(mean)),
     )
+
+
+def _mechanical(run: Run, name: str, rig_value: float) -> float:
+    """A load or preload as set for ``run``: what the operator confirmed, else the sweep's
+    value, else the sequence's fixed [physics] one (not among the run's parameters), else
+    the rig's."""
+    fixed = run.sequence.get("physics", {})
+    for value in (run.parameters.get(f"{name}_confirmed"), run.parameters.get(name)):
+        if value is not None:
+            return float(value)
+    return float(fixed.get(name, rig_value)) if isinstance(fixed, dict) else rig_value
 
 
 def _params(

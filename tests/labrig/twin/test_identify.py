@@ -222,3 +222,18 @@ def test_runs_without_cycles_and_files_without_runs_are_refused(
     h5py.File(not_a_recording, "w").close()
     assert main(["identify", str(not_a_recording)]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_a_fixed_load_is_read_from_the_sequence(tmp_path: Path) -> None:
+    """A load in the sequence's [physics] (one weight for the whole session, as each session
+    of a recording through the real drivers has) is not among the run's parameters: identify
+    reads it from the recorded sequence, not as 0 g."""
+    _rig(tmp_path)
+    text = _fit_sequence(tmp_path, "[0.0]").read_text(encoding="utf-8")
+    sequence = tmp_path / "fixed.toml"
+    fixed = text.replace('mode = "grid"\nload_kg = [0.0]\n', "").replace(
+        "[sweep]", "[physics]\nload_kg = 1e-3\n[sweep]"
+    )
+    sequence.write_text(fixed.replace("n = [3, 8, 14, 22]", "n = [3, 8]"), encoding="utf-8")
+    data, _ = ident.read_runs(_record(tmp_path, sequence, "fixed"))
+    assert [r.load_kg for r in data] == [1e-3, 1e-3]
