@@ -280,7 +280,7 @@ class _OutputState:
 
     def take(self, ticks: int) -> np.ndarray:
         """The volts on every channel for the next ``ticks`` sample periods."""
-        out = np.repeat(self.hold_v[:, None], ticks, axis=1)
+        out = np.empty((self.hold_v.size, ticks))  # filled below, the rest held
         filled = 0
         while self.running and filled < ticks:
             if self.regen_buffer is not None:
@@ -376,40 +376,51 @@ class _SensorState:
         last_k = (ticks_end - 1 - self.start_tick) // self.decimation
         if last_k < first_k:
             return
-        ks = np.arange(first_k, last_k + 1)
-        ticks = self.start_tick + ks * self.decimation
-        ks = ks[: self.faults.stalled_from((ticks + 1) / self.rate_hz)]
-        if not ks.size:
-            return
-        picks = ticks[: ks.size] - first_tick
-        reading_m = self.model.range_m / 2 + sheet_m[picks]
-        reading_m = reading_m + self.rng.normal(0.0, self.model.noise_m, picks.size)
-        t_s = (ticks[: ks.size] + 1) / self.rate_hz
         f = self.faults
-        beyond = f.sensor_window(t_s, f.sensor_out_of_range_at_s, f.sensor_out_of_range_s)
-        reading_m[beyond] = OVER_RANGE * self.model.range_m
-        raw, measured_m = self._quantise(reading_m)
-        status = np.where(
-            (reading_m < 0) | (reading_m > self.model.range_m),
-            SampleStatus.OUT_OF_RANGE,
-            SampleStatus.VALID,
-        ).astype(np.uint8)
-        lost = f.sensor_window(t_s, f.sensor_dropout_at_s, f.sensor_dropout_s)
-        status[lost] = SampleStatus.MISSING
-        measured_m[lost], raw[lost] = np.nan, 0  # as the drivers report a lost frame
-        if not lost[-1]:
+        first_pick = self.start_tick + first_k * self.decimation - first_tick
+        count = last_k + 1 - first_k
+        # the times of the samples only where a planned sensor fault needs them
+        timed = (f.sensor_stall_at_s, f.sensor_out_of_range_at_s, f.sensor_dropout_at_s)
+        t_s = None
+        if any(at_s is not None for at_s in timed):
+            ticks = first_tick + first_pick + np.arange(count) * self.decimation
+            t_s = (ticks + 1) / self.rate_hz
+            count = f.stalled_from(t_s)
+            t_s = t_s[:count]
+            if not count:
+                return
+        picked = sheet_m[
+            first_pick : first_pick + (count - 1) * self.decimation + 1 : self.decimation
+        ]
+        reading_m = self.model.range_m / 2 + picked
+        reading_m = reading_m + self.rng.normal(0.0, self.model.noise_m, count)
+        if t_s is not None:
+            beyond = f.sensor_window(t_s, f.sensor_out_of_range_at_s, f.sensor_out_of_range_s)
+            reading_m[beyond] = OVER_RANGE * self.model.range_m
+        from sim_backend import kernels  # numba: imported on first use
+
+        raw, measured_m = np.empty(count, np.int32), np.empty(count)
+        status = np.empty(count, np.uint8)
+        kernels.sensor_readout(
+            reading_m,
+            self.model.range_m,
+            self.model.output == "analog",
+            int(SampleStatus.OUT_OF_RANGE),
+            int(SampleStatus.VALID),
+            raw,
+            measured_m,
+            status,
+        )
+        lost_last = False
+        if t_s is not None:
+            lost = f.sensor_window(t_s, f.sensor_dropout_at_s, f.sensor_dropout_s)
+            status[lost] = SampleStatus.MISSING
+            measured_m[lost], raw[lost] = np.nan, 0  # as the drivers report a lost frame
+            lost_last = bool(lost[-1])
+        if not lost_last:
             self.last_reading_m = float(measured_m[-1])
         self.blocks.append((first_k, measured_m - self.offset_m, status, raw))
-        self.next_index = int(ks[-1]) + 1
-
-    def _quantise(self, reading_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        clipped = np.clip(reading_m, 0.0, self.model.range_m)
-        if self.model.output == "analog":
-            volts = clipped / self.model.range_m * 10.0
-            raw = np.round(volts / (20.0 / 2**16)).astype(np.int32)  # AI codes, ±10 V
-            return raw, raw * (20.0 / 2**16) / 10.0 * self.model.range_m
-        raw = np.round(clipped / self.model.range_m * 0xFFFFFF).astype(np.int32)
-        return raw, raw / 0xFFFFFF * self.model.range_m
+        self.next_index = first_k + count
 
 
 _kernels_compiled = False

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
@@ -420,3 +421,37 @@ def bench_chain(
     state[0], state[1], state[2], state[3], state[4] = theta, omega, d, x1, x2
     spa_state[0], spa_state[1] = s1, s2
     return limited, -1
+
+
+@_jit
+def sensor_readout(
+    reading_m: Any,
+    range_m: float,
+    analog: bool,
+    out_of_range: int,
+    valid: int,
+    raw_out: Any,
+    measured_out: Any,
+    status_out: Any,
+) -> None:
+    """The capaNCDT's readings [m] as its output quantises them (the analog 0–10 V read by
+    a 16-bit ±10 V AI card, or the 24-bit digital stream; rounding half to even, as
+    np.round) into AI codes or counts and metres, and their status (out of range past
+    0 … range_m)."""
+    lsb_v = 20.0 / 2**16
+    for i in range(reading_m.shape[0]):
+        r = reading_m[i]
+        clipped = r
+        if clipped < 0.0:  # np.clip's order: the lower bound, then the upper
+            clipped = 0.0
+        if clipped > range_m:
+            clipped = range_m
+        if analog:
+            code = np.rint(clipped / range_m * 10.0 / lsb_v)
+            raw_out[i] = np.int32(code)
+            measured_out[i] = raw_out[i] * lsb_v / 10.0 * range_m
+        else:
+            code = np.rint(clipped / range_m * 0xFFFFFF)
+            raw_out[i] = np.int32(code)
+            measured_out[i] = raw_out[i] / 0xFFFFFF * range_m
+        status_out[i] = out_of_range if r < 0.0 or r > range_m else valid

@@ -169,3 +169,28 @@ def test_labrig_simulate_streams_a_run_past_the_cap(capsys: pytest.CaptureFixtur
     rows = [line.split() for line in lines if line[:5].strip().isdigit()]
     assert [int(r[0]) for r in rows] == list(range(501))
     assert len({r[-1] for r in rows}) == 1 and lines[-1].startswith("mean step")  # steady
+
+
+@pytest.mark.parametrize("output", ["analog", "digital"])
+def test_sensor_readout_quantises_as_numpy_rounds(output: str) -> None:
+    """The capaNCDT's readout in the loop against numpy's clip/round (half to even) of the
+    same readings: across the range, past both ends, and on exact half-codes."""
+    from sim_backend import kernels
+
+    range_m = 2e-3
+    codes = 2**15 if output == "analog" else 0xFFFFFF  # full scale: 10 V of ±10 V, or 24 bit
+    halves = (np.arange(0, 40) + 0.5) / codes * range_m  # ties between two codes
+    readings = np.concatenate([np.linspace(-1e-4, range_m + 1e-4, 1001), halves])
+    raw, measured = np.empty(readings.size, np.int32), np.empty(readings.size)
+    status = np.empty(readings.size, np.uint8)
+    kernels.sensor_readout(readings, range_m, output == "analog", 1, 0, raw, measured, status)
+    clipped = np.clip(readings, 0.0, range_m)
+    if output == "analog":
+        want_raw = np.round(clipped / range_m * 10.0 / (20.0 / 2**16)).astype(np.int32)
+        want_m = want_raw * (20.0 / 2**16) / 10.0 * range_m
+    else:
+        want_raw = np.round(clipped / range_m * 0xFFFFFF).astype(np.int32)
+        want_m = want_raw / 0xFFFFFF * range_m
+    np.testing.assert_array_equal(raw, want_raw)
+    np.testing.assert_array_equal(measured, want_m)
+    np.testing.assert_array_equal(status, (readings < 0) | (readings > range_m))
