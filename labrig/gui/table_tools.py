@@ -123,29 +123,36 @@ def fit_columns(table: QTableWidget) -> None:
     least = heading.minimumSectionSize()  # Qt widens a narrower column to this
     wanted = [max(table.sizeHintForColumn(c), heading.sectionSizeHint(c), least) for c in columns]
     room = table.viewport().width()
+    texts = column_texts(table)  # once: a long run's cycle table has 10^4 rows
     floors = [
-        max(min(longest_word_px(table, c), w), least) for c, w in zip(columns, wanted, strict=True)
+        max(min(longest_word_px(table, c, texts[c]), w), least)
+        for c, w in zip(columns, wanted, strict=True)
     ]
+    lines = MAX_LINES + 1  # at most, a row: unknown
     if sum(floors) > room:  # even one word a line is too wide: the longest words give way
         floors = capped(floors, room)
     else:
-        floors = _fewest_lines(table, floors, wanted, room)
+        floors, lines = _fewest_lines(table, texts, floors, wanted, room)
     fitted = capped(wanted, room, floors)
     for c, width in zip(columns, fitted, strict=True):
         table.setColumnWidth(c, width)
-    table.resizeRowsToContents()
+    # rows of one line stay one line (a long cycle table: 10^4 rows take a second to size)
+    if lines > 1 or table.property(_ROWS_WRAPPED):
+        table.resizeRowsToContents()
+    table.setProperty(_ROWS_WRAPPED, lines > 1)
     heading.resizeSections(QHeaderView.ResizeMode.Interactive)
     heading.setMinimumHeight(_header_height(table))
 
 
 MAX_LINES = 4  # more lines than this a row: the longest word is the floor instead
+_ROWS_WRAPPED = "labrig_rows_wrapped"  # the table's property: its rows were sized to wrap
 
 
 def _fewest_lines(
-    table: QTableWidget, floors: list[int], wanted: list[int], room: int
-) -> list[int]:
+    table: QTableWidget, texts: list[set[str]], floors: list[int], wanted: list[int], room: int
+) -> tuple[list[int], int]:
     """The columns' widths for which every cell takes at most k lines, for the fewest k
-    that fits ``room`` (``floors`` if none up to `MAX_LINES` does)."""
+    that fits ``room``, and k (``floors`` and `MAX_LINES` + 1 if none up to it does)."""
     metrics, padding = table.fontMetrics(), cell_padding_px(table)
     advance: dict[str, int] = {}
 
@@ -154,16 +161,14 @@ def _fewest_lines(
             advance[piece] = metrics.horizontalAdvance(piece)
         return advance[piece]
 
-    texts = [  # the distinct ones that can wrap: one piece takes one line at any width
-        sorted({t for r in range(table.rowCount()) if len(words(t := _text(table, r, c))) > 1})
-        for c in range(table.columnCount())
-    ]
+    # the texts that can wrap: one piece takes one line at any width
+    wrapping = [[t for t in column if len(words(t)) > 1] for column in texts]
 
     def width_for(c: int, lines: int) -> int:
         low, high = floors[c], max(floors[c], wanted[c])  # high: one line each
         while low < high:
             mid = (low + high) // 2
-            if all(lines_at(t, mid - padding, px) <= lines for t in texts[c]):
+            if all(lines_at(t, mid - padding, px) <= lines for t in wrapping[c]):
                 high = mid
             else:
                 low = mid + 1
@@ -172,13 +177,19 @@ def _fewest_lines(
     for lines in range(1, MAX_LINES + 1):
         widths = [width_for(c, lines) for c in range(table.columnCount())]
         if sum(widths) <= room:
-            return widths
-    return floors
+            return widths, lines
+    return floors, MAX_LINES + 1
 
 
-def _text(table: QTableWidget, row: int, column: int) -> str:
-    item = table.item(row, column)
-    return item.text() if item is not None else ""
+def column_texts(table: QTableWidget) -> list[set[str]]:
+    """Each column's distinct cell texts."""
+    texts: list[set[str]] = [set() for _ in range(table.columnCount())]
+    for r in range(table.rowCount()):
+        for c, column in enumerate(texts):
+            item = table.item(r, c)
+            if item is not None:
+                column.add(item.text())
+    return texts
 
 
 def lines_at(text: str, room_px: int, px: Callable[[str], int]) -> int:
@@ -215,13 +226,17 @@ def header_padding_px(table: QTableWidget) -> int:
     return 2 * heading.style().pixelMetric(QStyle.PixelMetric.PM_HeaderMargin, None, heading) + 2
 
 
-def longest_word_px(table: QTableWidget, column: int) -> int:
-    """The column's narrowest width without eliding a word of its cells or its header."""
+MEASURED_WORDS = 64  # of a column's distinct words, the longest (in characters) measured
+
+
+def longest_word_px(table: QTableWidget, column: int, texts: set[str] | None = None) -> int:
+    """The column's narrowest width without eliding a word of its cells or its header.
+    Only its `MEASURED_WORDS` longest words are measured: among ten thousand numbers the
+    widest is one of the longest."""
     metrics, heading = table.fontMetrics(), table.horizontalHeader().fontMetrics()
-    texts = [table.item(r, column) for r in range(table.rowCount())]
-    cell_px = max(
-        (metrics.horizontalAdvance(w) for t in texts if t for w in words(t.text())), default=0
-    )
+    texts = column_texts(table)[column] if texts is None else texts
+    pieces = sorted({w for t in texts for w in words(t)}, key=len)[-MEASURED_WORDS:]
+    cell_px = max((metrics.horizontalAdvance(w) for w in pieces), default=0)
     header_px = max((heading.horizontalAdvance(w) for w in words(header(table)[column])), default=0)
     return max(cell_px + cell_padding_px(table), header_px + header_padding_px(table))
 
