@@ -42,12 +42,18 @@ def register(sub: Any) -> None:
     p.set_defaults(run=run_identify)
 
 
+MAX_RUNS = 100_000  # labrig.sequence.MAX_POINTS: no session holds more
+
+
 def _runs(text: str) -> list[int]:
     numbers: list[int] = []
     try:
         for part in text.split(","):
             first, _, last = part.partition("-")
-            numbers += range(int(first), int(last or first) + 1)
+            span = range(int(first), int(last or first) + 1)
+            if len(numbers) + len(span) > MAX_RUNS:  # 1-1e12 would fill the memory
+                raise argparse.ArgumentTypeError(f"{text!r}: more than {MAX_RUNS} runs")
+            numbers += span
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: expected run numbers, e.g. 1-7,9") from None
     if not numbers:

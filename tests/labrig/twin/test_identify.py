@@ -185,6 +185,8 @@ def test_the_step_is_a_staircase_in_static_friction(recorded: dict[str, Path]) -
     ("argv", "said"),
     [
         (["--runs", "99"], "no run 99"),
+        (["--runs", "1-99999999999"], "more than 100000 runs"),
+        (["--runs", "x"], "expected run numbers"),
         (["--runs", "1-2"], "cannot fix"),
         (["--out", "twin.txt"], "must end in .toml"),
     ],
