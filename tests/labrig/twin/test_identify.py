@@ -197,7 +197,11 @@ def test_bad_input_is_one_line(
     argv: list[str],
     said: str,
 ) -> None:
-    assert main(["identify", str(recorded["fit"]), *argv]) == 2
+    try:
+        code = main(["identify", str(recorded["fit"]), *argv])
+    except SystemExit as refused:  # argparse's own refusal of --runs, as the command gives it
+        code = int(str(refused.code))
+    assert code == 2
     err = capsys.readouterr().err
     assert said in err and err.count("\n") == 1
 
