@@ -79,12 +79,11 @@ def run_study(
         client.run(warm_up, study.setting)
         started = time.monotonic()
         batches = pending_batches(study, writer.done.copy())
-        setting = study.setting
         names = study.design.names
 
         def submit(rows: np.ndarray) -> Any:
             return client.submit(
-                run_batch, setting, names, rows, study.design.values(rows), pure=False
+                run_batch, study.setting, names, rows, study.design.values(rows), pure=False
             )
 
         running = as_completed([submit(b) for b in _take(batches, workers * IN_FLIGHT_PER_WORKER)])

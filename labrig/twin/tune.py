@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -85,7 +85,6 @@ class Tuned:
     free: tuple[str, ...]
     evaluations: int
     elapsed_s: float
-    top: tuple[Candidate, ...] = field(default=())
 
 
 class Twin:
@@ -198,7 +197,6 @@ def tune(
         tuple(sorted(free_names)),
         len(twin.seen),
         time.monotonic() - started,
-        tuple(ranked[:5]),
     )
 
 
