@@ -17,7 +17,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -199,14 +199,12 @@ class SimBench:
         bandwidth, in one compiled loop (`kernels.bench_chain`: the same numbers as
         `_AmplifierState.output`, `SpaResponse`, `Rotor.advance` and
         `_SensorState.front_end` in turn); returns the sensing sheet's displacement [m]."""
-        from sim_backend import kernels  # numba: imported on first use
-
         amp, spec, sensor = self.amp, self.amp.spec, self.sensor
         amp_state = np.array([amp.slew.level, amp.low_pass.level])
         sensor_state = np.array([sensor.low_pass.level])
         rotor_state = self.rotor.state_array()
         sheet_m = np.empty(daq_v.shape[0])
-        limited, bad = kernels.bench_chain(
+        limited, bad = _kernels.bench_chain(
             np.ascontiguousarray(daq_v, dtype=np.float64),
             (
                 spec.gain_v_per_v,
@@ -380,9 +378,12 @@ class _SensorState:
         first_pick = self.start_tick + first_k * self.decimation - first_tick
         count = last_k + 1 - first_k
         # the times of the samples only where a planned sensor fault needs them
-        timed = (f.sensor_stall_at_s, f.sensor_out_of_range_at_s, f.sensor_dropout_at_s)
         t_s = None
-        if any(at_s is not None for at_s in timed):
+        if not (
+            f.sensor_stall_at_s is None
+            and f.sensor_out_of_range_at_s is None
+            and f.sensor_dropout_at_s is None
+        ):
             ticks = first_tick + first_pick + np.arange(count) * self.decimation
             t_s = (ticks + 1) / self.rate_hz
             count = f.stalled_from(t_s)
@@ -397,11 +398,9 @@ class _SensorState:
         if t_s is not None:
             beyond = f.sensor_window(t_s, f.sensor_out_of_range_at_s, f.sensor_out_of_range_s)
             reading_m[beyond] = OVER_RANGE * self.model.range_m
-        from sim_backend import kernels  # numba: imported on first use
-
         raw, measured_m = np.empty(count, np.int32), np.empty(count)
         status = np.empty(count, np.uint8)
-        kernels.sensor_readout(
+        _kernels.sensor_readout(
             reading_m,
             self.model.range_m,
             self.model.output == "analog",
@@ -424,16 +423,19 @@ class _SensorState:
 
 
 _kernels_compiled = False
+_kernels: Any = None  # sim_backend.kernels, imported (numba with it) by the first bench
 
 
 def _compile_kernels_once(bench: SimBench) -> None:
     """Run the numba kernels once in this process, on a throwaway twin of the first bench:
     they compile (or load their disk cache, ~1 s cold) while a rig is built, not during the
     first run, where the watchdog and the sensor-stall check count wall time."""
-    global _kernels_compiled
+    global _kernels_compiled, _kernels
     if _kernels_compiled:
         return
-    _kernels_compiled = True
+    from sim_backend import kernels
+
+    _kernels, _kernels_compiled = kernels, True
     twin = SimBench(
         bench.rotor.params,
         bench.amplifier_spec,

@@ -61,9 +61,12 @@ class SimSensor(DisplacementSensor):
         first = state.blocks[0][0] if state.blocks else state.next_index
         parts = state.blocks
         state.blocks = []
-        displacement = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
-        status = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0, np.uint8)
-        raw = np.concatenate([p[3] for p in parts]) if parts else np.zeros(0, np.int32)
+        if len(parts) == 1:  # as a read usually finds them: one block, nothing to join
+            _, displacement, status, raw = parts[0]
+        else:
+            displacement = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
+            status = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0, np.uint8)
+            raw = np.concatenate([p[3] for p in parts]) if parts else np.zeros(0, np.int32)
         # sample k is taken at the end of tick k·decimation after the trigger
         return SampleBlock(
             first * dt_s + 1 / self._bench.rate_hz, dt_s, first, displacement, status, raw
