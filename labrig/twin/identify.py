@@ -284,7 +284,15 @@ def identify(path: Path, numbers: Sequence[int] | None = None) -> Identification
 def fit(data: Sequence[RunData], base: FrictionParams, file: str) -> Identification:
     """Least squares from the rig's values; the covariance from the Jacobian, scaled by the
     residual variance."""
-    at_zero = all(r.load_kg == 0 for r in data)  # steps scale with M/I: I is not fixed
+    loads_kg = sorted({r.load_kg for r in data})
+    at_zero = loads_kg == [0.0]  # steps scale with M/I: I is not fixed
+    if len(loads_kg) == 1 and not at_zero:
+        # M_L/I_eff is in the data then, but weakly: a trial at 1 g alone put I +18 % off
+        # (3 of its sigmas) and M_k +6 % (5 sigmas)
+        raise ConfigError(
+            f"{file}: every run is at one load ({loads_kg[0] * 1e3:g} g): it fixes the "
+            "inertia and the torques too weakly to report; record runs at two loads or more"
+        )
     names = tuple(n for n in NAMES if not (at_zero and n == "inertia_kg_m2"))
     if len(data) <= len(names):
         raise ConfigError(

@@ -188,6 +188,7 @@ def test_the_step_is_a_staircase_in_static_friction(recorded: dict[str, Path]) -
         (["--runs", "1-99999999999"], "more than 100000 runs"),
         (["--runs", "x"], "expected run numbers"),
         (["--runs", "1-2"], "cannot fix"),
+        (["--runs", "15-21"], "every run is at one load (1 g)"),
         (["--out", "twin.txt"], "must end in .toml"),
     ],
 )
