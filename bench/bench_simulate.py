@@ -115,11 +115,12 @@ def bare_integrator() -> tuple[float, float]:
     return wall / x_m.size * 1e9, cpu / x_m.size * 1e9
 
 
-# the command as `labrig` runs it, then its own peak memory on stderr
+# the command as `labrig` runs it, then its own peak memory on stderr: VmHWM [kB], which
+# exec resets (ru_maxrss keeps the forking parent's peak)
 _COMMAND = (
-    "import resource, sys; from labrig.cli.main import main; code = main(sys.argv[1:]); "
-    "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
-    "sys.exit(code)"
+    "import pathlib, sys; from labrig.cli.main import main; code = main(sys.argv[1:]); "
+    "status = pathlib.Path('/proc/self/status').read_text().split('VmHWM:')[1]; "
+    "print(status.split()[0], file=sys.stderr); sys.exit(code)"
 )
 
 

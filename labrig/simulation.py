@@ -137,7 +137,7 @@ class _FusedRun:
         rows = np.empty((count // self.period + 2, 5))
         shape = (self.period, self.rise, self.direction, self.total)
         self.src, closed, bad = kernels.spa_rotor(
-            self.volts, self.src, count, self.spa.kernel_args(), self.spa.resonance_state,
+            self.volts, self.src, count, self.spa.kernel_args, self.spa.resonance_state,
             self.rotor.kernel_args, self.state, keep, angle, velocity, stuck,
             shape, self.cycle_state, rows,
         )  # fmt: skip

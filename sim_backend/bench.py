@@ -215,7 +215,7 @@ class SimBench:
                 amp.low_pass.alpha,
             ),
             amp_state,
-            self.spa.kernel_args(),
+            self.spa.kernel_args,
             self.spa.resonance_state,
             self.rotor.kernel_args,
             rotor_state,

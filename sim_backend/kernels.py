@@ -113,7 +113,7 @@ def spa_sample(
     s2: float,
 ) -> tuple[float, float, float]:
     """Volts at the SPA to its displacement [m]: faults, resonance, stroke. The arguments
-    after ``v`` are `SpaResponse.kernel_args()`, then (s1, s2), the resonance's state.
+    after ``v`` are `SpaResponse.kernel_args`, then (s1, s2), the resonance's state.
     Returns (displacement, s1, s2)."""
     v = piezo_faults(v, faults)
     if filter_on:

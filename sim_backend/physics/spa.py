@@ -45,22 +45,16 @@ class SpaResponse:
             if params.spa_resonance_hz > 0
             else None
         )
-
-    def kernel_args(self) -> tuple[Any, ...]:
-        """This SPA as `sim_backend.kernels.spa_sample` takes it: the faults'
-        `PiezoFaults.kernel_args` (None while they are off), whether the resonance is on,
-        its taps b0, b1, b2, a1, a2, and the stroke [m/V]; the resonance's state is
-        `resonance_state`."""
         f = self._filter
-        taps = (True, *f.b, *f.a[1:]) if f is not None else (False, 0.0, 0.0, 0.0, 0.0, 0.0)
+        no_taps = (False, 0.0, 0.0, 0.0, 0.0, 0.0)
+        taps = (True, *f.b.tolist(), *f.a[1:].tolist()) if f is not None else no_taps
         faults = self.faults.kernel_args() if self.faults.active else None
-        return (faults, *taps, self._m_per_v)
-
-    @property
-    def resonance_state(self) -> np.ndarray:
-        """The resonance's two delay values, which the fused loops update in place (a
-        throwaway pair without resonance)."""
-        return self._filter.state if self._filter is not None else np.zeros(2)
+        # this SPA as `sim_backend.kernels.spa_sample` takes it: the faults' `kernel_args`
+        # (None while off), resonance on, its taps b0, b1, b2, a1, a2, stroke [m/V]; and
+        # the resonance's two delay values (a throwaway pair without it). The fused loops
+        # update the state arrays in both in place.
+        self.kernel_args: tuple[Any, ...] = (faults, *taps, self._m_per_v)
+        self.resonance_state: np.ndarray = f.state if f is not None else np.zeros(2)
 
     def __call__(self, volts: np.ndarray) -> np.ndarray:
         stroke_v = self.faults(volts)
