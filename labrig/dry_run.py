@@ -4,7 +4,8 @@
 Every point goes through `labrig.plan.plan_point`, the planning the run engine refuses with,
 against the DAQ's own limits (both DAQ backends are a PCI-6733: `drivers.ni_products`), and
 through the measurement checks (`labrig.measurement_check`). No device is built, opened or
-written to, so a real-bench rig config is checked on any machine.
+written to, so a real-bench rig config is checked on any machine. `labrig run` hands the
+plans made here to its engine (`DryRun.plans_for`): a point is planned once per run.
 
 What it says per point and in total: how long the drive runs, the peak and RMS current the
 amplifier model predicts (`drivers.amplifier_model.predict`), the data the recording will
@@ -35,6 +36,7 @@ from labrig.measurement_check import (
 from labrig.rig import amplifier_spec
 
 if TYPE_CHECKING:
+    from drivers.types import OutputLimits
     from labrig.plan import PointPlan
     from labrig.sequence import Point, Sequence
 
@@ -70,6 +72,16 @@ class DryRun:
     points: tuple[PointCheck, ...]
     warnings: tuple[str, ...]
     refusals: tuple[str, ...] = field(default=())  # the sequence's own (e.g. a missing rig)
+    # each point's plan (None: it could not be built), for `labrig run` to run as planned here
+    plans: tuple[PointPlan | None, ...] = field(default=(), repr=False)
+
+    def plans_for(self, limits: OutputLimits) -> list[PointPlan] | None:
+        """The plans, for an engine whose output has ``limits``: None (the engine plans, and
+        refuses as it does) if a point could not be planned or the plans' checks were made
+        with other limits."""
+        if not self.plans or any(plan is None or plan.limits != limits for plan in self.plans):
+            return None
+        return [plan for plan in self.plans if plan is not None]
 
     @property
     def refused(self) -> list[str]:
@@ -129,10 +141,11 @@ def dry_run(sequence: Sequence, config: RigConfig, rig: str) -> DryRun:
     if rig != "(default rig)":
         warnings += unconfirmed(Path(rig))
     simulated = config.uses_sim
-    points, travel = [], []
+    points, plans, travel = [], [], []
     for number, point in enumerate(sequence.points(), start=1):
         checked, plan = _check_point(sequence, config, number, point, simulated)
         points.append(checked)
+        plans.append(plan)
         if plan is not None:
             warnings += [w for w in measurement_warnings(config, plan.timing) if w not in warnings]
             settle_s = sequence.run.settle_s
@@ -150,6 +163,7 @@ def dry_run(sequence: Sequence, config: RigConfig, rig: str) -> DryRun:
         basis,
         tuple(points),
         tuple(warnings + ([leaves] if leaves else [])),
+        plans=tuple(plans),
     )
 
 

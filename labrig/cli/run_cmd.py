@@ -83,13 +83,13 @@ def _run(args: argparse.Namespace, stopper: Any) -> int:
 
     sequence = load_sequence(args.sequence)
     config, rig_file = rig_of(sequence, args.rig)
-    checked = dry_run(sequence, config, rig_file)
-    for warning in [] if checked.refused else checked.warnings:  # refused: the engine says it
-        _say(f"labrig: warning: {warning}", sys.stderr)
-    if args.seed is not None:
+    if args.seed is not None:  # before the dry run: its plans (and their seed) are the run's
         if args.seed < 0:
             raise ConfigError(f"--seed {args.seed}: must be >= 0")
         config = dataclasses.replace(config, sim=dataclasses.replace(config.sim, seed=args.seed))
+    checked = dry_run(sequence, config, rig_file)
+    for warning in [] if checked.refused else checked.warnings:  # refused: the engine says it
+        _say(f"labrig: warning: {warning}", sys.stderr)
     first_point = 0
     if args.resume is not None:
         from labrig.recording.resume import first_point_not_done
@@ -122,6 +122,7 @@ def _run(args: argparse.Namespace, stopper: Any) -> int:
             control=control,
             ask_operator=lambda name, value: stopper.ask(ask_at_terminal, name, value),
             zero_sensor=not moves,  # around moves, one absolute reference for all (labrig.where)
+            plans=checked.plans_for(rig.output.limits),  # planned once: the dry run's plans
         )
         try:  # after planning, so that a refusal leaves no directory behind
             out.parent.mkdir(parents=True, exist_ok=True)
