@@ -63,8 +63,10 @@ def run_tune(args: argparse.Namespace) -> int:
     config = load_rig(None if args.rig is None else resolve_example(args.rig, "rig"))
     held = {name: getattr(args, name) for _, name, _ in HOLDS if getattr(args, name) is not None}
     waveforms = (args.waveform,) if args.waveform else ("power", "sawtooth")
-    if "n" in held and waveforms != ("power",):
-        waveforms = ("power",)  # only the power drive has an n
+    if "n" in held:  # only the power drive has an n
+        if args.waveform == "sawtooth":
+            raise ConfigError("--n is a parameter of the power drive, not of the saw-tooth")
+        waveforms = ("power",)
     result = tune(config, args.load_g * 1e-3, args.objective, held, waveforms, args.cycles)
     print(report(result))
     if args.confirm:

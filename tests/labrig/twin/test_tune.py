@@ -108,6 +108,7 @@ def test_confirm_runs_both_on_the_simulated_rig_and_prints_predicted_vs_measured
         (["--load-g", "-1"], "0 g or more"),
         (["--load-g", "5"], "can hold"),
         (["--load-g", "1", "--amplitude-v", "500", "--waveform", "power"], "preflight"),
+        (["--load-g", "1", "--n", "8", "--waveform", "sawtooth"], "power drive"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(
