@@ -235,3 +235,19 @@ def test_an_interrupted_study_closes_its_cluster_and_its_file(tmp_path: Path) ->
         assert 2 <= int(writer.done.sum()) < 9
     finally:
         writer.close()
+
+
+def test_a_study_on_an_existing_scheduler_leaves_that_cluster_running(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from distributed import Client, LocalCluster
+
+    path, out = write(tmp_path, GRID), tmp_path / "g.h5"
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=":0") as cluster:
+        args = ["study", str(path), "--out", str(out), "--scheduler", cluster.scheduler_address]
+        assert main(args) == 0
+        assert "9/9 points done" in capsys.readouterr().out
+        assert cluster.status.name == "running"  # only the study's client was closed
+        with Client(cluster) as client:
+            assert len(client.scheduler_info()["workers"]) == 1
+        assert main([*args, "--workers", "2"]) == 2  # --workers is the local cluster's
