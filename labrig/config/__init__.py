@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.errors import ConfigError
-from labrig.config.resolve import check_rig, to_toml
+from labrig.config.resolve import check_rig, inline_preset_file, to_toml
 from labrig.config.schema import (
     AmplifierConfig,
     DaqConfig,
@@ -141,5 +141,9 @@ def load_rig(path: Path | None = None) -> RigConfig:
         return config
     path = resolve_example(path, "rig")  # a bare name ("bench-emulated"): a bundled rig
     config = build(RigConfig, read_toml(path), str(path))
+    try:
+        config = inline_preset_file(config, path.parent)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: sim.preset: {exc}") from None
     check_rig(config, str(path))
     return config

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterator, Mapping
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from drivers.errors import ConfigError
@@ -116,6 +117,21 @@ def _check_physics(config: RigConfig, file: str) -> None:
         physics_params(config.sim.preset, config.sim.physics)
     except ConfigError as exc:
         raise ConfigError(f"{file}: sim.physics: {exc}") from None
+
+
+def inline_preset_file(config: RigConfig, rig_folder: Path) -> RigConfig:
+    """A rig whose ``sim.preset`` names a preset file (relative to the rig file's folder):
+    the file's parameters put into ``sim.physics`` under the rig's own overrides, the preset
+    the base they apply to, the file's absolute path kept as ``sim.preset_file``."""
+    sim = config.sim
+    if not sim.preset.endswith(".toml"):
+        return config
+    from labrig.twin.preset import read_physics
+
+    path = (rig_folder / sim.preset).resolve()
+    physics = {**read_physics(str(path)), **sim.physics}
+    inlined = dataclasses.replace(sim, preset="paper", preset_file=str(path), physics=physics)
+    return dataclasses.replace(config, sim=inlined)
 
 
 def physics_params(preset: str, overrides: Mapping[str, float]) -> FrictionParams:

@@ -134,7 +134,11 @@ class MotorConfig:
 
 @dataclass(frozen=True)
 class SimConfig:
-    preset: str = _opt("paper", doc="physics preset")
+    preset: str = _opt("paper", doc="physics preset, or a preset file (labrig identify --out)")
+    # A preset file is read once, when the rig is loaded: its parameters go into `physics`
+    # (the rig's own overrides win) and its path here, so that a recording's copy of the rig
+    # config reads back without the file (labrig.config.resolve.inline_preset_file).
+    preset_file: str | None = _opt(None, doc="the preset file the physics came from")
     seed: int = _opt(1, ge=0, doc="seed of all simulated noise")
     realtime: bool = _opt(False, doc="pace the simulated bench to the wall clock")
     ask_operator: bool = _opt(False, doc="rehearse the bench: ask for load/preload changes")
