@@ -1,8 +1,10 @@
-"""The bundled examples: the rig configs and sequences shipped with labrig, found by name.
+"""The bundled examples: the rig configs, sequences and studies shipped with labrig, found by
+name.
 
 They are the checkout's configs/ folder, which the distribution installs as the package
 `labrig.configs` (pyproject.toml maps it), so after a plain `pip install .` the loaders find
-`labrig run demo` and `labrig emulate --rig bench-emulated` from any folder.
+`labrig run demo`, `labrig study fig10-dense` and `labrig emulate --rig bench-emulated` from
+any folder.
 """
 
 from __future__ import annotations
@@ -13,8 +15,12 @@ from typing import Literal
 
 from drivers.errors import ConfigError
 
-Kind = Literal["rig", "sequence"]
-_PACKAGES: dict[Kind, str] = {"rig": "labrig.configs", "sequence": "labrig.configs.sequences"}
+Kind = Literal["rig", "sequence", "study"]
+_PACKAGES: dict[Kind, str] = {
+    "rig": "labrig.configs",
+    "sequence": "labrig.configs.sequences",
+    "study": "labrig.configs.studies",
+}
 
 
 def bundled(kind: Kind) -> dict[str, Path]:

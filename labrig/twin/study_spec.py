@@ -31,6 +31,7 @@ from typing import Any
 from drivers.errors import ConfigError
 from labrig.config import parse_toml, read_text
 from labrig.config.validate import did_you_mean
+from labrig.examples import resolve as resolve_example
 from labrig.twin.design import MAX_POINTS, METHODS, Axis, Design
 from labrig.twin.points import Setting, drive_names, physics_names
 
@@ -48,6 +49,7 @@ class Study:
 
 
 def load_study(path: Path) -> Study:
+    path = resolve_example(path, "study")  # a bare name ("fig10-dense"): the bundled study
     text = read_text(path)
     where = str(path)
     table = parse_toml(text, where)

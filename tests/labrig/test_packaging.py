@@ -48,7 +48,8 @@ def test_neither_a_file_nor_a_bundled_name_lists_the_names(
         load_sequence(Path("dmeo"))
     assert str(refused.value) == (
         "dmeo: no such file, nor a bundled sequence; "
-        "bundled: demo, demo-20hz, paper-fig10, preload, sawtooth-load"
+        "bundled: demo, demo-20hz, identify-0g, identify-28, identify-check, paper-fig10, preload, "
+        "sawtooth-load"
     )
     with pytest.raises(
         ConfigError,
