@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,7 +115,7 @@ class MeasuredCycles:
         """The run's results; its mode from the ensemble of its cycles where it sticks
         through the rise or slips at its end (the module's docstring)."""
         mode = None
-        if self._stats.mode in RISE_MODES and self._lags.count:
+        if decided_by_ensemble(self._stats) and self._lags.count:
             if self._lags.mean_rad > ENSEMBLE_SIGMAS * self._lags.noise_rad:
                 mode = "stick-slip-shoot"
             else:
@@ -198,6 +199,26 @@ class _LagSums:
     def noise_rad(self) -> float:
         """The mean's noise: √(Σ var) / count (independent noise from cycle to cycle)."""
         return float(np.sqrt(self.var_sum_rad2)) / self.count
+
+
+def decided_by_ensemble(stats: StepStats) -> bool:
+    """Whether the ensemble of a run's cycles decides its mode: where most of them stick
+    through the rise or slip at its end (otherwise it is their most frequent mode)."""
+    return stats.mode in RISE_MODES
+
+
+def analysed(
+    timing: CycleTiming, starts_s: Iterable[float], blocks: Iterable[SampleBlock]
+) -> StepSummary:
+    """A run's cycles and mode as `MeasuredCycles` decides them, from its cycles' starts and
+    the sensor's blocks, every cycle kept: a recording read back (`labrig.recording.reader`)
+    gets the mode `labrig run` printed by this, not a copy of the rule."""
+    analysis = MeasuredCycles(timing)
+    for start_s in starts_s:
+        analysis.add_cycle(start_s)
+    cycles = [cycle for block in blocks for cycle in analysis.add_block(block)]
+    summary = analysis.summary()
+    return StepSummary(tuple(cycles), summary.frequency_hz, summary.stats, summary.point_mode)
 
 
 def rest_window(tm: CycleTiming, boundary_s: float) -> tuple[float, float]:

@@ -25,10 +25,11 @@ import numpy as np
 
 from drivers.errors import ConfigError
 from drivers.types import DeviceInfo, SampleBlock
-from labrig.analysis.steps import CYCLE_COLUMNS, StepSummary, cycles_of
+from labrig.analysis.steps import CYCLE_COLUMNS, StepStats, StepSummary, cycles_of
 from labrig.recording import layout, positioner
 from labrig.recording.opening import FileState, one_line, open_for_reading
 from labrig.recording.positioner import MoveRecord
+from labrig.recording.reanalysis import recorded_mode
 from labrig.recording.spec import KIND_MEASURE, KIND_MOVE, Simulation
 from labrig.recording.sweep import SWEEP_COLUMNS
 from labrig.recording.tree import python_value, read_tree
@@ -346,7 +347,9 @@ class Run:
 
     @property
     def steps(self) -> StepSummary | None:
-        """The step analysis table; None if the run recorded none (yet)."""
+        """The step analysis table; None if the run recorded none (yet). Its mode is the one
+        the run's analysis decided (the ensemble of its cycles, analysed again from the
+        recorded sensor blocks: `labrig.recording.reanalysis`), as `labrig run` printed it."""
         with self._reading(layout.STEPS):
             group = self._group[layout.STEPS]
             frequency_hz = float(self.read(group["frequency_hz"]))
@@ -354,7 +357,8 @@ class Run:
                 return None
             names = [c.name for c in CYCLE_COLUMNS if c.name in group]  # derived: if recorded
             cycles = cycles_of({name: self.read(group[name]) for name in names})
-        return StepSummary(cycles, frequency_hz=frequency_hz)
+        stats = StepStats.of(cycles)
+        return StepSummary(cycles, frequency_hz, stats, recorded_mode(self, stats, cycles))
 
     def read(self, dataset: h5py.Dataset, stop: int | None = None) -> np.ndarray:
         """A dataset's values (the first ``stop``), fresh if the file is being recorded."""
@@ -481,12 +485,15 @@ class Stream:
 
     @property
     def blocks(self) -> BlockTable:
+        return self._blocks(self.samples)
+
+    def _blocks(self, samples: int) -> BlockTable:
         with self._run._reading(f"{self._group.name}/{layout.BLOCKS}"):
             group = self._group[layout.BLOCKS]
             cols = {k: self._run.read(group[k]) for k in ("first_index", "t0_s", "dt_s", "row")}
             n = min(len(v) for v in cols.values())
             table = BlockTable(**{k: v[:n] for k, v in cols.items()})
-        keep = table.row < self.samples  # rows whose samples all made it to the file
+        keep = table.row < samples  # rows whose samples all made it to the file
         return BlockTable(*(c[keep] for c in dataclasses.astuple(table)))
 
     @property
@@ -504,10 +511,13 @@ class Stream:
         jumps = np.nonzero(table.first_index[1:] != expected)[0]
         return tuple((int(expected[i]), int(table.first_index[i + 1] - expected[i])) for i in jumps)
 
-    def sample_blocks(self) -> list[SampleBlock]:
-        """The blocks as the sensor delivered them (for replay and re-analysis)."""
-        samples, table = self.samples, self.blocks
-        displacement, status, raw = self.displacement_m, self.status, self.raw
+    def sample_blocks(self, raw: bool = True) -> list[SampleBlock]:
+        """The blocks as the sensor delivered them (for replay and re-analysis); without
+        the raw sensor words if not ``raw`` (the analysis reads displacements)."""
+        samples = self.samples  # once: each read of it opens every series
+        table = self._blocks(samples)
+        displacement, status = self._read("displacement_m", samples), self._read("status", samples)
+        codes = self._read("raw", samples) if raw and self.has_raw else None
         blocks = []
         for i, count in enumerate(table.counts(samples)):
             start = int(table.row[i])
@@ -519,13 +529,13 @@ class Stream:
                     first_index=int(table.first_index[i]),
                     displacement_m=displacement[start:stop],
                     status=status[start:stop],
-                    **({"raw": raw[start:stop]} if raw is not None else {}),
+                    **({"raw": codes[start:stop]} if codes is not None else {}),
                 )
             )
         return blocks
 
-    def _read(self, name: str) -> np.ndarray:
-        samples = self.samples
+    def _read(self, name: str, samples: int | None = None) -> np.ndarray:
+        samples = self.samples if samples is None else samples
         with self._run._reading(self._group.name):
             return self._run.read(self._group[name], samples)
 
