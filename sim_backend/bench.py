@@ -277,8 +277,9 @@ class _OutputState:
         return sum(b.shape[1] for b in self.queue)
 
     def take(self, ticks: int) -> np.ndarray:
-        """The volts on every channel for the next ``ticks`` sample periods."""
-        out = np.empty((self.hold_v.size, ticks))  # filled below, the rest held
+        """The volts on every channel for the next ``ticks`` sample periods (read only: a
+        written block that covers them is handed over as it is)."""
+        chunks = []
         filled = 0
         while self.running and filled < ticks:
             if self.regen_buffer is not None:
@@ -292,7 +293,7 @@ class _OutputState:
             else:
                 self._run_dry()
                 break
-            out[:, filled : filled + chunk.shape[1]] = chunk
+            chunks.append(chunk)
             filled += chunk.shape[1]
             self.generated += chunk.shape[1]
             self.hold_v = chunk[:, -1].copy()
@@ -300,7 +301,14 @@ class _OutputState:
                 self.to_generate -= chunk.shape[1]
                 if self.to_generate <= 0:
                     self.running = False
-        out[:, filled:] = self.hold_v[:, None]
+        if filled == ticks and len(chunks) == 1:
+            return chunks[0]
+        out = np.empty((self.hold_v.size, ticks))
+        at = 0
+        for chunk in chunks:
+            out[:, at : at + chunk.shape[1]] = chunk
+            at += chunk.shape[1]
+        out[:, filled:] = self.hold_v[:, None]  # then the card holds its last value
         return out
 
     def _run_dry(self) -> None:
