@@ -6,22 +6,14 @@
 
 from __future__ import annotations
 
-import os
 import sys
-import tempfile
-from pathlib import Path
+from typing import TYPE_CHECKING
 
-os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
+from PySide6.QtCore import QEventLoop
+from shots import ROOT, open_window, save
 
-from PySide6.QtCore import QEventLoop, QTimer  # noqa: E402
-
-from labrig.gui.app import application, save_screenshot  # noqa: E402
-from labrig.gui.settings import GuiSettings  # noqa: E402
-from labrig.gui.window import DEFAULT_SIZE, MainWindow  # noqa: E402
-
-OUT = ROOT / "docs" / "screenshots"
+if TYPE_CHECKING:
+    from labrig.gui.window import MainWindow
 
 
 def wait_done(window: MainWindow, start: object) -> None:
@@ -32,23 +24,14 @@ def wait_done(window: MainWindow, start: object) -> None:
 
 
 def main() -> int:
-    application()
-    folder = Path(tempfile.mkdtemp(prefix="labrig-shots-"))
-    window = MainWindow(
-        GuiSettings.in_file(folder / "gui.ini"), realtime=False, output_dir=folder / "out"
-    )
-    window.resize(*DEFAULT_SIZE)
-    window.load_rig(ROOT / "configs" / "sim.toml", connect=True)
+    window = open_window(ROOT / "configs" / "sim.toml")
     window.show()
     panel = window.move_panel
     window.tabs.setCurrentWidget(panel)
     panel.target.setText("2")  # mrad
     wait_done(window, panel.go)
     wait_done(window, panel.where)
-    loop = QEventLoop()
-    QTimer.singleShot(300, loop.quit)
-    loop.exec()
-    save_screenshot(window, OUT / "move.png")
+    save(window, "move.png")
     window.close()
     return 0
 
