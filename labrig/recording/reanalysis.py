@@ -24,21 +24,23 @@ if TYPE_CHECKING:
 
 def recorded_mode(run: Run, stats: StepStats, cycles: Sequence[CycleResult]) -> str | None:
     """The run's mode decided by its cycles' ensemble; None where their most frequent mode
-    is the run's (the analysis' rule), or where the file cannot be analysed again (no
-    sensor stream, a rig config or drive this labrig does not read), or where the analysis
-    does not give the recorded cycles' modes again (a table another labrig's rule wrote,
-    or not from these samples)."""
+    is the run's (the analysis' rule), where the file cannot be analysed again (no sensor
+    stream or a damaged one, a rig config or drive this labrig does not read), or where the
+    analysis does not give the recorded cycles' modes again (a table another labrig's rule
+    wrote, or not from these samples)."""
     from labrig.analysis.measured import analysed, decided_by_ensemble
 
-    streams = run.streams
-    if not cycles or not decided_by_ensemble(stats) or not streams:
+    if not cycles or not decided_by_ensemble(stats):
         return None
-    try:
-        timing = _timing(run)
+    try:  # a damaged stream or an old config: the step table is still read
+        streams = run.streams
+        if not streams:
+            return None
+        stream = next(iter(streams.values()))  # the default: the rig's sensor, analysed
+        timing, blocks = _timing(run), stream.sample_blocks(raw=False)
     except ConfigError:
         return None
-    stream = next(iter(streams.values()))  # the default: the rig's sensor, analysed
-    again = analysed(timing, (c.start_s for c in cycles), stream.sample_blocks(raw=False))
+    again = analysed(timing, (c.start_s for c in cycles), blocks)
     if _modes(again.cycles) != _modes(cycles):  # not this analysis' table (another labrig's)
         return None
     return again.point_mode

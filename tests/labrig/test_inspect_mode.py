@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
+import h5py
 import pytest
 
 from labrig import recording
@@ -67,3 +69,15 @@ def test_run_inspect_and_export_give_the_ensembles_mode(
     with summary.open(encoding="utf-8", newline="") as f:
         (row,) = csv.DictReader(f)
     assert row["mode"] == run_mode
+
+    # a stream damaged after the fact (here: its displacements gone): the step table still
+    # reads, with its cycles' most frequent mode, the only one it can back
+    damaged = tmp_path / "damaged.h5"
+    shutil.copy(out, damaged)
+    with h5py.File(damaged, "r+") as f:
+        del f["session_0001/run_0001/sensor_displacement/displacement_m"]
+    inspected = cli_json(capsys, "inspect", str(damaged), "--json")
+    assert (
+        inspected["sessions"][0]["runs"][0]["step_summary"]["mode"]
+        == StepStats.of(cycles.cycles).mode
+    )
