@@ -60,7 +60,10 @@ def run_tune(args: argparse.Namespace) -> int:
         raise ConfigError(f"--load-g {args.load_g:g}: expected a load of 0 g or more")
     if args.cycles < 2:
         raise ConfigError(f"--cycles {args.cycles}: at least 2 (the first is not counted)")
-    config = load_rig(None if args.rig is None else resolve_example(args.rig, "rig"))
+    # resolved once: the search and --confirm's runs use the same rig file (a bare name is
+    # the bundled rig, which a sequence's `rig =` would look for in the working folder)
+    rig = None if args.rig is None else resolve_example(args.rig, "rig")
+    config = load_rig(rig)
     held = {name: getattr(args, name) for _, name, _ in HOLDS if getattr(args, name) is not None}
     waveforms = (args.waveform,) if args.waveform else ("power", "sawtooth")
     if "n" in held:  # only the power drive has an n
@@ -70,7 +73,7 @@ def run_tune(args: argparse.Namespace) -> int:
     result = tune(config, args.load_g * 1e-3, args.objective, held, waveforms, args.cycles)
     print(report(result))
     if args.confirm:
-        print(confirm(result, args))
+        print(confirm(result, args, rig))
     return 0
 
 
@@ -107,7 +110,7 @@ def describe(c: Candidate) -> str:
     return text + f", rise share {v['rise_share']:.3g}"
 
 
-def confirm(t: Tuned, args: argparse.Namespace) -> str:
+def confirm(t: Tuned, args: argparse.Namespace, rig: Path | None) -> str:
     """The winner and the runner-up run on the rig as `labrig run` runs them (its preflight,
     recording and safe state), and their measured steady steps against the predicted."""
     from drivers.errors import LabrigError
@@ -120,8 +123,10 @@ def confirm(t: Tuned, args: argparse.Namespace) -> str:
     with tempfile.TemporaryDirectory(prefix="labrig-tune-") as folder:
         for number, c in enumerate(candidates):
             sequence = Path(folder) / f"candidate-{number}.toml"
-            sequence.write_text(_sequence(c, t.load_kg, args.cycles, args.rig))
+            sequence.write_text(_sequence(c, t.load_kg, args.cycles))
             command = ["run", str(sequence), "--out", str(out)]
+            if rig is not None:
+                command += ["--rig", str(rig)]
             if number or out.exists():
                 command.append("--append")
             if main(command) != 0:
@@ -145,11 +150,8 @@ def confirm(t: Tuned, args: argparse.Namespace) -> str:
     return "\n".join(lines)
 
 
-def _sequence(c: Candidate, load_kg: float, cycles: int, rig: Path | None) -> str:
-    from labrig.config.validate import toml_string
-
-    lines = [] if rig is None else [f"rig = {toml_string(str(rig.resolve()))}"]
-    lines += ["[drive]", f"waveform = {c.waveform!r}"]
+def _sequence(c: Candidate, load_kg: float, cycles: int) -> str:
+    lines = ["[drive]", f"waveform = {c.waveform!r}"]
     lines += [f"{name} = {value!r}" for name, value in c.drive.items()]
     lines += ["[run]", f"cycles = {cycles}", "[physics]", f"load_kg = {load_kg!r}"]
     return "\n".join(lines) + "\n"

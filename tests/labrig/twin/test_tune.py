@@ -102,6 +102,23 @@ def test_confirm_runs_both_on_the_simulated_rig_and_prints_predicted_vs_measured
         assert [r.status for r in rec.runs] == ["complete", "complete"]
 
 
+def test_confirm_runs_on_the_bundled_rig_tune_searched_when_the_rig_is_named(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`--rig sim` names the bundled rig (no file "sim" in the working folder): the search and
+    both confirmation runs use that one file, not "<cwd>/sim"."""
+    monkeypatch.chdir(tmp_path)
+    held = ["--amplitude-v", "100", "--frequency-hz", "500", "--rise-share", "0.5"]
+    args = ["tune", "--load-g", "1", *held, "--waveform", "power", "--cycles", "4"]
+    assert main([*args, "--rig", "sim", "--confirm", "--out", "c.h5"]) == 0
+    assert "confirmed on the rig" in capsys.readouterr().out
+    from labrig.recording import open as open_recording
+
+    with open_recording(tmp_path / "c.h5") as rec:
+        assert [r.status for r in rec.runs] == ["complete", "complete"]
+        assert all(r.rig_config["name"] == "simulated paper bench" for r in rec.runs)
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
