@@ -66,6 +66,8 @@ def run_identify(args: argparse.Namespace) -> int:
 
     if args.out is not None and args.out.suffix != ".toml":
         raise ConfigError(f"--out {args.out}: a preset file must end in .toml")
+    if args.out is not None and args.out.exists():  # a rig config or sequence ends so too
+        raise ConfigError(f"--out {args.out}: already exists; labrig does not overwrite it")
     ident = identify(args.file, args.runs)
     print(json.dumps(as_json(ident), indent=2) if args.json else as_text(ident))
     if not ident.inertia_identified:
@@ -77,9 +79,13 @@ def run_identify(args: argparse.Namespace) -> int:
     if args.out is not None:
         from labrig.twin.preset import preset_toml
 
+        # beside it and then renamed: a kill mid-write leaves no truncated preset under its name
+        part = args.out.with_name(f".{args.out.name}.part")
         try:
-            args.out.write_text(preset_toml(ident), encoding="utf-8")
+            part.write_text(preset_toml(ident), encoding="utf-8")
+            part.replace(args.out)
         except OSError as exc:
+            part.unlink(missing_ok=True)
             raise ConfigError(f"--out {args.out}: cannot write it: {exc.strerror}") from None
         print(f"preset written to {args.out}", file=sys.stderr)
     return 0

@@ -125,6 +125,7 @@ def test_the_preset_it_writes_is_the_identified_physics(
     preset = tmp_path / "twin.toml"
     assert main(["identify", str(recorded["fit"]), "--out", str(preset)]) == 0
     assert physics_params(str(preset), {}) == identified.params
+    assert [p.name for p in tmp_path.iterdir()] == ["twin.toml"]  # written beside, renamed
     # [sim] preset = "path.toml" in a rig config, and labrig simulate --preset PATH
     rig = tmp_path / "rig.toml"
     rig.write_text(f'[sim]\npreset = "{preset.as_posix()}"\n', encoding="utf-8")
@@ -205,6 +206,19 @@ def test_bad_input_is_one_line(
     assert code == 2
     err = capsys.readouterr().err
     assert said in err and err.count("\n") == 1
+
+
+def test_an_existing_out_file_is_refused_and_left_as_it_was(
+    recorded: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--out a rig config (it ends in .toml too) is refused before the fit, not replaced."""
+    rig = tmp_path / "sim.toml"
+    rig.write_text("[sim]\nseed = 3\n", encoding="utf-8")
+    assert main(["identify", str(recorded["fit"]), "--out", str(rig)]) == 2
+    err = capsys.readouterr().err
+    assert "already exists" in err and err.count("\n") == 1
+    assert rig.read_text(encoding="utf-8") == "[sim]\nseed = 3\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sim.toml"]  # no part file left
 
 
 def test_runs_without_cycles_and_files_without_runs_are_refused(
