@@ -13,7 +13,9 @@ that changes HDF5's metadata at all. A batch's rows are written and flushed befo
 ``done`` flags are, and flushed again: a writer killed at any moment leaves a file that opens,
 whose done rows are whole. A lock file beside it (``.NAME.h5.lock``, held with flock while
 writing; the OS drops it with the process) tells a resume that the last writer is gone, so
-it may clear the "open for writing" flags that writer left, as h5clear would.
+it may clear the "open for writing" flags that writer left, as h5clear would. Without flock
+(Windows) nothing proves that writer is gone: a flagged file is refused, never cleared (two
+writers on one HDF5 file corrupt it).
 """
 
 from __future__ import annotations
@@ -90,7 +92,7 @@ class StudyWriter:
 
     def __init__(self, path: Path, study: Study) -> None:
         self.path = path
-        self._lock = _take_lock(path)
+        self._lock, locked = _take_lock(path)
         try:
             # read-only first: the flags are cleared only on a study file of this study (a
             # recording being written elsewhere is never touched)
@@ -101,7 +103,7 @@ class StudyWriter:
                     f"{path}: recorded from another study (its study text differs): resume "
                     "it with the study it was made with, or write to a new file"
                 )
-            _clear_dead_writer(path)
+            _clear_dead_writer(path, locked)
             self._file = _open_swmr(path)
             data = self._file[PATH]
             self._columns = {name: data[name] for name in data}
@@ -144,12 +146,14 @@ def lock_path(path: Path) -> Path:
     return path.with_name(f".{path.name}.lock")
 
 
-def _take_lock(path: Path) -> int:
+def _take_lock(path: Path) -> tuple[int, bool]:
+    """The lock file's descriptor, and whether it is locked (flock): only a held lock proves
+    that a writer which left the file flagged is gone."""
     fd = os.open(lock_path(path), os.O_RDWR | os.O_CREAT, 0o644)
     try:
         import fcntl
-    except ImportError:  # Windows: no flock; a second writer is refused by HDF5's flags
-        return fd
+    except ImportError:  # Windows: no flock; a flagged file is refused (_clear_dead_writer)
+        return fd, False
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
@@ -157,13 +161,19 @@ def _take_lock(path: Path) -> int:
         raise ConfigError(
             f"{path}: another labrig study is writing this file; wait for it or write to a new file"
         ) from None
-    return fd
+    return fd, True
 
 
-def _clear_dead_writer(path: Path) -> None:
+def _clear_dead_writer(path: Path, locked: bool) -> None:
     """Clear the flags of a writer that died with the file open (we hold the lock: it is
-    gone), as h5clear would; nothing if the file was closed."""
+    gone), as h5clear would; nothing if the file was closed. Without the lock the writer may
+    be live: refused."""
     block = checked_superblock(path)
+    if block.open_for_writing and not locked:
+        raise ConfigError(
+            f"{path}: marked open for writing, and without a file lock here nothing proves "
+            f"its writer is gone: if no labrig study is writing it, run h5clear -s {path}"
+        )
     if block.open_for_writing:
         with path.open("r+b") as fh:
             fh.seek(block.offset)

@@ -16,6 +16,7 @@ import h5py
 import numpy as np
 import pytest
 
+from drivers.errors import ConfigError
 from labrig.cli.main import main
 from labrig.reproduce import power, steady_step_rad
 from labrig.twin.design import RANDOM_BLOCK, Axis, Design
@@ -176,6 +177,30 @@ def test_a_file_of_another_study_or_being_written_is_refused(tmp_path: Path) -> 
             StudyWriter(out, study)
     finally:
         writer.close()
+
+
+def test_without_a_file_lock_a_file_marked_open_for_writing_is_refused_not_cleared(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Windows has no flock (simulated: fcntl cannot be imported), so nothing proves that the
+    writer which marked the file open for writing is gone: a second writer is refused with
+    how to clear the flags, and the live writer's file is not touched. A closed file opens."""
+    study = load_study(write(tmp_path, GRID))
+    out = tmp_path / "s.h5"
+    with cluster_client(None, 1, processes=False) as client:
+        run_study(study, out, client)
+    monkeypatch.setitem(sys.modules, "fcntl", None)  # `import fcntl` raises ImportError
+    writer = StudyWriter(out, study)  # closed: no flags to clear
+    try:
+        before = out.read_bytes()
+        with pytest.raises(ConfigError, match=r"open for writing.*h5clear -s") as refused:
+            StudyWriter(out, study)
+        assert "\n" not in str(refused.value)
+        assert out.read_bytes() == before  # the live writer's flags are still set
+    finally:
+        writer.close()
+    with read_results(out) as data:
+        assert data["done"][()].tolist() == [1] * 9
 
 
 @pytest.mark.parametrize(
