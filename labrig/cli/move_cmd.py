@@ -88,6 +88,9 @@ def move(args: argparse.Namespace) -> int:
     config, rig_path = rig_of(args)
     reference = AngleReference.of(config)
     spec = move_spec(args, reference)  # a target beyond the limits: refused here, one line
+    from labrig.positioning.on_rig import check_memory
+
+    check_memory(config)  # what earlier moves learned: a file that does not read, refused
     out = args.out or default_output_path(Path("out"), "move")
     if out.exists() and not args.append:
         raise ConfigError(f"{out} exists; choose another --out, or --append a new session to it")
@@ -203,12 +206,26 @@ class Move:
         self.engine = engine
         end = engine.end
         stopped_short = end is not None and end.status is not RunStatus.COMPLETE
+        if self.made and end is not None and not stopped_short:
+            self._keep_learned()
         # it moved, and stopped short: where is it now? Not after a stuck engine or a
         # device fault: nothing more is run on that bench
         trusted = end is not None and end.ended_by not in (EndedBy.WATCHDOG, EndedBy.DEVICE_FAULT)
         if self.made and stopped_short and end is not None and end.safe.at_zero and trusted:
             self._read_rest(rig, setup)
         return engine
+
+    def _keep_learned(self) -> None:
+        """What the move learned, kept for the next command's (`positioning.memory`)."""
+        from labrig.positioning.controller import Positioner
+        from labrig.positioning.on_rig import keep_learned
+
+        positioner = self.made[-1]
+        if not isinstance(positioner, Positioner):  # a test's stand-in: it learns nothing
+            return
+        failed = keep_learned(positioner)
+        if failed:
+            _say(f"labrig: warning: {failed}", sys.stderr)
 
     def _recorded(
         self,
@@ -368,6 +385,7 @@ def as_json(out: Path, move: Move, outcome: MoveOutcome, ran: Any) -> dict[str, 
         "held_drift_rad": outcome.held_drift_rad,
         "settle_s": outcome.settle_s,
         "steps": outcome.steps,
+        "drive_n": outcome.drive_n,
         "learned_step_forward_rad": outcome.learned_step_forward_rad,
         "learned_step_backward_rad": outcome.learned_step_backward_rad,
         "park_attempts": outcome.park_attempts,

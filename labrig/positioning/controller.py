@@ -22,7 +22,7 @@ angle on the sensor — locate, coarse, fine, hold, park (re-approach) — and r
   `SETTLE_WINDOW_S` of samples, all taken after the last change of the voltage, average
   within the tolerance: that window's start is the settle time.
 * *hold*: the same loop on the target, for `MoveSpec.hold_s`; the held angle is the mean
-  over the hold, its drift the last minus the first 10 ms.
+  over the hold, its drift the last minus the first 10–50 ms (a quarter of the hold).
 * *park*: the voltage is moved by the drag the release is predicted to cause (learned from
   earlier releases, `learning.DragLearner`), held 1 ms, then released to 0 V by a fast edge;
   the angle is read `PARKED_WINDOW_S` from `EDGE_GUARD_S` after the edge. Outside the
@@ -39,6 +39,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -79,7 +80,7 @@ RECENTRE_LANDING_V = 10.0  # above the stroke's bottom, where a re-centre aims t
 FINAL_MAX_V = 40.0  # fine ends at most here: a release from low volts drags little ...
 FINAL_BAND_V = 5.0  # ... and no lower than the landing less this: the drag is learned there
 STROKE_MARGIN_V = 1.0
-DRIFT_WINDOW_S = 0.01
+DRIFT_WINDOWS_S = (0.01, 0.05)  # the drift's windows: a quarter of the hold, within these
 
 
 @dataclass(frozen=True)
@@ -156,6 +157,7 @@ class Positioner:
     # --- DriveSource --------------------------------------------------------------------
 
     first_v = 0.0
+    kept_in: tuple[Path, str] | None = None  # where its knowledge is kept (`on_rig`)
 
     @property
     def unit_samples(self) -> int:
@@ -227,6 +229,7 @@ class Positioner:
             park_attempts=self.park_attempts,
             park_drag_rad_per_v=(self.drag.rad_per_v(-1), self.drag.rad_per_v(1)),
             phases=tuple(self.phases),
+            drive_n=math.nan if self.drive.base_n is None else self.drive.base_n,
         )
 
     def _learned(self, direction: int) -> float:
@@ -303,6 +306,18 @@ class Positioner:
         spa_v = np.full(samples, self.written.front_v)
         self.written.add(spa_v)
         return DriveBlock(spa_v / self.drive.gain_v_per_v, self.phase.value, paused=paused)
+
+    def _scan(self, from_v: float, to_v: float) -> np.ndarray:
+        """A scan the rotor follows, no faster than the move's velocity limit (an edge moves
+        the SPA under the rotor, which stays: the limit does not slow it)."""
+        v = self.spec.velocity_rad_s
+        span_rad = self.stroke.rad_per_v * abs(to_v - from_v)
+        if math.pi * span_rad / (2.0 * v) > self.spec.timeout_s:  # and it is never allocated
+            raise LimitError(
+                f"move: velocity_rad_s = {v:.3g} is slower than a scan of {span_rad:.3g} rad "
+                f"within the timeout of {self.spec.timeout_s:g} s"
+            )
+        return self.drive.scan(from_v, to_v, v)
 
     def _queue(self, spa_v: np.ndarray, slip: str = "", direction: int = 0) -> None:
         """Queue ``spa_v`` in pieces of at most a write-ahead (the engine's largest block is
@@ -382,7 +397,8 @@ class Positioner:
         elif self.phase in (MovePhase.FINE, MovePhase.REAPPROACH):
             settled_at = self._settled()
             if settled_at is not None:
-                self.settle_s = settled_at if math.isnan(self.settle_s) else self.settle_s
+                if math.isnan(self.settle_s):
+                    self.settle_s = self._in_band_since(settled_at)
                 if self.phase is MovePhase.FINE:
                     self._hold_from_s = settled_at
                     self._enter(MovePhase.HOLD, settled_at)
@@ -414,6 +430,24 @@ class Positioner:
             return None
         return float(t[t_still][0])
 
+    def _in_band_since(self, still_from_s: float) -> float:
+        """The settle time: from when the rotor has stayed within the band, back from
+        ``still_from_s`` (the last change of volts) by whole `SETTLE_WINDOW_S` windows that
+        each average within it — a last correction made inside the band (a polish the
+        loop makes on the origin's own noise) does not restart the clock; a slip does."""
+        assert self.target_rad is not None
+        t, _, th = self.segments[-1].samples()
+        band_rad = SETTLED_SHARE * self.spec.tolerance_rad
+        full = np.count_nonzero(t >= t[-1] - SETTLE_WINDOW_S)  # samples in a whole window
+        since_s = still_from_s
+        while True:
+            sel = (t >= since_s - SETTLE_WINDOW_S) & (t < since_s)
+            if np.count_nonzero(sel) < 0.9 * full:
+                return since_s
+            if abs(float(np.mean(th[sel])) - self.target_rad) > band_rad:
+                return since_s
+            since_s -= SETTLE_WINDOW_S
+
     def _end_hold(self, stream: StreamTime) -> None:
         end_s = self._hold_from_s + self.spec.hold_s
         t, th = np.concatenate(self._hold_t), np.concatenate(self._hold_theta)
@@ -422,8 +456,11 @@ class Positioner:
         self._hold_t, self._hold_theta = [], []
         if th.size >= 2:
             self.held = _window(t, th)
-            first = th[t < t[0] + DRIFT_WINDOW_S]
-            last = th[t >= t[-1] - DRIFT_WINDOW_S]
+            # wide windows where the hold allows: two 10 ms means differ by 0.52 µrad RMS
+            # from the sensor's noise alone, two of 50 ms by 0.23 µrad
+            window_s = float(np.clip((t[-1] - t[0]) / 4, *DRIFT_WINDOWS_S))
+            first = th[t < t[0] + window_s]
+            last = th[t >= t[-1] - window_s]
             self.held_drift_rad = float(np.mean(last) - np.mean(first))
         self._enter(MovePhase.PARK, max(end_s, stream.next_write_s))
         self._park_queued = False
@@ -533,7 +570,7 @@ class Positioner:
             if not self._change_seen(stream):  # the last correction is not measured yet:
                 deadband = max(deadband, self.spec.tolerance_rad)  # only a gross miss counts
             if abs(need_v - front) * k > deadband:
-                self._queue(self.drive.scan(front, need_v))
+                self._queue(self._scan(front, need_v))
             return
         if need_v > high:  # carry the rotor up (to the target), then slip the SPA down
             top = min(need_v, hi)
@@ -543,7 +580,7 @@ class Positioner:
             top = front if front + rise <= hi else hi - rise
             edge_to = top + rise
         if top != front:
-            self._queue(self.drive.scan(front, top))
+            self._queue(self._scan(front, top))
         self._queue(self.drive.edge(top, edge_to), "edge")
 
     def _plan_park(self) -> None:
@@ -555,7 +592,7 @@ class Positioner:
         aim = self.target_rad - self.drag.predict_rad(release_to - front)
         pre_v = float(np.clip((aim - origin) / k, self._v_lo, self._v_hi))
         if abs(pre_v - front) * k > DEADBAND_SHARE * self.spec.tolerance_rad:
-            self._queue(self.drive.scan(front, pre_v))
+            self._queue(self._scan(front, pre_v))
         else:
             pre_v = front
         self._park_edge_v = (pre_v, release_to)

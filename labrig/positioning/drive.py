@@ -42,6 +42,7 @@ class PositionerDrive:
     step_prior_rad: float  # the forward step the physics predicts (magnitude)
     scan_accel_rad_s2: float
     edge_slew_v_per_s: float  # at the SPA
+    base_n: float | None = None  # the power drive's base number (None: another shape)
 
     @property
     def amplitude_v(self) -> float:
@@ -60,10 +61,15 @@ class PositionerDrive:
         """Where a cycle of ``direction`` starts and ends."""
         return float(self.cycle(direction)[-1])
 
-    def scan(self, from_v: float, to_v: float) -> np.ndarray:
-        """From ``from_v`` (not included) to exactly ``to_v``, the rotor carried along."""
+    def scan(self, from_v: float, to_v: float, max_velocity_rad_s: float = math.inf) -> np.ndarray:
+        """From ``from_v`` (not included) to exactly ``to_v``, the rotor carried along, its
+        peak velocity (π/2 × the span over the duration) at most ``max_velocity_rad_s``."""
         span_rad = self.stroke_rad_per_v * abs(to_v - from_v)
-        duration_s = max(MIN_SCAN_S, math.pi * math.sqrt(span_rad / (2.0 * self.scan_accel_rad_s2)))
+        duration_s = max(
+            MIN_SCAN_S,
+            math.pi * math.sqrt(span_rad / (2.0 * self.scan_accel_rad_s2)),
+            math.pi * span_rad / (2.0 * max_velocity_rad_s),
+        )
         n = max(2, math.ceil(duration_s * self.rate_hz))
         phase = np.arange(1, n + 1) / n
         return self._exact(from_v + (to_v - from_v) * (1.0 - np.cos(np.pi * phase)) / 2.0, to_v)
@@ -89,6 +95,7 @@ class PositionerDrive:
         phi0_rad: float,
         ramp_slew_daq_v_per_s: float,
         physics: PhysicsPrediction | None = None,
+        base_n: float | None = None,
     ) -> PositionerDrive:
         """From a run's plan on a rig: its forward period (DAQ volts), when in a period the
         rotor rests, φ0, the rig's ramp slew, and the physics when the rig is simulated."""
@@ -111,6 +118,7 @@ class PositionerDrive:
             step_prior_rad=abs(step_rad),
             scan_accel_rad_s2=accel,
             edge_slew_v_per_s=ramp_slew_daq_v_per_s * gain,
+            base_n=base_n,
         )
 
 
@@ -122,6 +130,30 @@ class PhysicsPrediction:
     stroke_m_per_v: float
     step_rad: float  # the forward step of the drive (the paper's analytic model)
     critical_accel_rad_s2: float  # ε_c
+
+
+def suited_n(params: object, drive: object) -> float | None:
+    """The base number of a power ``drive`` that suits the load of ``params`` (a
+    `FrictionParams`): the one whose forward step the paper's analytic model predicts
+    largest (`step_without_loss_rad`; PHYSICS.md, Fig. 10), among 1 and the integers from 2
+    up to the drive's own n, so no rise is faster than the drive the engine's preflight
+    passed. On the paper bench: 16, 10, 7, 5 at 0, 0.5, 1, 1.5 g (the paper's measured
+    best: 16, 10, 8, 4). None for another shape or without physics."""
+    from sim_backend.physics import FrictionParams
+    from sim_backend.physics.analytic import step_without_loss_rad
+
+    n = getattr(drive, "n", None)
+    if not isinstance(params, FrictionParams) or n is None:
+        return None
+    amplitude_v = float(getattr(drive, "amplitude_v"))  # noqa: B009 (a PowerDrive)
+    rise_s = float(getattr(drive, "rise_s"))  # noqa: B009
+    candidates = {1.0, *(float(k) for k in range(2, math.floor(n) + 1))} | (
+        {n} if n >= 2 else set()
+    )
+    return max(
+        sorted(candidates),
+        key=lambda k: step_without_loss_rad(params, amplitude_v, rise_s, k),
+    )
 
 
 def predict(params: object, drive: object) -> PhysicsPrediction | None:

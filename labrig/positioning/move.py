@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 from drivers.errors import ConfigError
+from labrig.phases import PhaseSpan
 
 DEFAULT_TOLERANCE_RAD = 1e-6  # one hundredth of a step of the paper bench
 DEFAULT_HOLD_S = 0.05
@@ -32,8 +33,8 @@ class MovePhase(enum.Enum):
 
 @dataclass(frozen=True)
 class MoveSpec:
-    """A closed-loop move. ``velocity_rad_s``: the highest mean velocity the coarse phase
-    may take (inf: the drive's own)."""
+    """A closed-loop move. ``velocity_rad_s``: the highest velocity the rotor may take, the
+    coarse phase's mean over its cycles and every scan's peak (inf: the drive's own)."""
 
     target_rad: float
     tolerance_rad: float = DEFAULT_TOLERANCE_RAD
@@ -73,13 +74,6 @@ class MoveSpec:
 
 
 @dataclass(frozen=True)
-class PhaseSpan:
-    name: str
-    start_s: float
-    end_s: float
-
-
-@dataclass(frozen=True)
 class AngleWindow:
     """The mean of the sensor's valid samples over [from_s, to_s): any reader of the file
     can recompute it."""
@@ -96,7 +90,7 @@ class MoveOutcome:
     tolerance_rad: float
     parked: AngleWindow | None  # the final angle, after the last release
     held: AngleWindow | None  # the hold, energised (None: no hold reached)
-    held_drift_rad: float  # last minus first 10 ms of the hold
+    held_drift_rad: float  # last minus first 10-50 ms (a quarter) of the hold
     settle_s: float  # when the sensor first showed the target within tolerance (to stay)
     steps: int  # stick-slip cycles driven, both directions
     learned_step_forward_rad: float
@@ -104,6 +98,7 @@ class MoveOutcome:
     park_attempts: int
     park_drag_rad_per_v: tuple[float, float]  # learned release drag: falling, rising edges
     phases: tuple[PhaseSpan, ...] = field(default=())
+    drive_n: float = math.nan  # the base number of the move's power drive (NaN: another shape)
 
     @property
     def final_error_rad(self) -> float:

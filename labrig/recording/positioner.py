@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import h5py
 import numpy as np
 
+from labrig.phases import PhaseSpan
 from labrig.recording import layout
 from labrig.recording.spec import MoveResult, MoveSetup
 
@@ -110,13 +111,6 @@ class PositionerWriter:
 
 
 @dataclass(frozen=True)
-class Phase:
-    name: str
-    start_s: float
-    end_s: float
-
-
-@dataclass(frozen=True)
 class MoveRecord:
     """A move as its file holds it (NaN / -1 where not written yet)."""
 
@@ -135,7 +129,7 @@ class MoveRecord:
     steps: int
     learned_step_forward_rad: float
     learned_step_backward_rad: float
-    phases: tuple[Phase, ...]
+    phases: tuple[PhaseSpan, ...]
 
 
 def read(group: h5py.Group, refresh: bool) -> MoveRecord:
@@ -155,7 +149,7 @@ def read(group: h5py.Group, refresh: bool) -> MoveRecord:
         cols[key] = table[key][()]
     n = min(len(c) for c in cols.values())
     phases = tuple(
-        Phase(_text(cols["name"][i]), float(cols["start_s"][i]), float(cols["end_s"][i]))
+        PhaseSpan(_text(cols["name"][i]), float(cols["start_s"][i]), float(cols["end_s"][i]))
         for i in range(n)
     )
     return MoveRecord(

@@ -131,8 +131,14 @@ def stand_in(monkeypatch: pytest.MonkeyPatch) -> list[StepsThenPark]:
 
 
 def rig_file(tmp_path: Path) -> Path:
+    """The sim rig keeping its rotor in ``tmp_path``, with a watchdog and a stall check that
+    a loaded machine cannot trip (the tests' verdicts are on the drive's timebase)."""
     path = tmp_path / "rig.toml"
-    path.write_text(f'[sim]\nrotor_state_file = "{tmp_path / "rotor.json"}"\n', encoding="utf-8")
+    path.write_text(
+        f'[sim]\nrotor_state_file = "{tmp_path / "rotor.json"}"\n'
+        "[safety]\nwatchdog_s = 60.0\nsensor_stall_s = 60.0\n",
+        encoding="utf-8",
+    )
     return path
 
 
@@ -301,3 +307,45 @@ def test_a_sequences_move_beyond_the_sensor_is_refused_before_any_output(
     assert main(["run", str(sequence), "--out", str(out)]) == 2
     assert "target 0.5 rad is outside the soft limits" in capsys.readouterr().err
     assert not out.exists() and stand_in == []
+
+
+def test_a_second_move_starts_from_the_steps_the_first_learned(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Two `labrig move` commands with the real controller on one simulated bench: the
+    second starts from the forward step the first learned (kept beside the rotor's state),
+    so its coarse phase steps at once instead of one cycle and a write-ahead (0.05 s) to
+    measure it; the step it then learns is the same bench's, within 2 %."""
+    rig = rig_file(tmp_path)
+    memory = tmp_path / "rotor.json.positioner.json"
+    shown = []
+    for n, target in enumerate(("2e-3", "4e-3")):
+        argv = ["move", "--to", target, "--rig", str(rig), "--out", str(tmp_path / f"{n}.h5")]
+        code = main([*argv, "--json"])
+        captured = capsys.readouterr()
+        assert code == 0, captured.err
+        shown.append(json.loads(captured.out))
+        assert memory.exists()
+    first, second = shown
+    kept = json.loads(memory.read_text(encoding="utf-8"))["conditions"]
+    (condition,) = kept.values()  # one drive on one load
+    assert condition["step_rad"]["1"] == pytest.approx(first["learned_step_forward_rad"], rel=0.02)
+    coarse = [next(p["end_s"] - p["start_s"] for p in s["phases"] if p["name"] == "coarse")
+              for s in shown]  # fmt: skip
+    assert coarse[0] > 0.05 > coarse[1]  # ~10 cycles (20 ms) at once, no wait to learn
+    assert second["learned_step_forward_rad"] == pytest.approx(
+        first["learned_step_forward_rad"], rel=0.02
+    )
+    assert first["drive_n"] == second["drive_n"] == 16.0  # 0 g: the sequence's n suits it
+
+
+def test_a_memory_that_does_not_read_is_refused_before_any_output(
+    tmp_path: Path, stand_in: list[StepsThenPark], capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "rotor.json.positioner.json").write_text("{not json", encoding="utf-8")
+    out = tmp_path / "m.h5"
+    argv = ["move", "--to", "1e-3", "--rig", str(rig_file(tmp_path)), "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert "not what a positioner learned" in err[-1] and "delete it" in err[-1]
+    assert stand_in == [] and not out.exists()

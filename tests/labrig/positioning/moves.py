@@ -26,8 +26,12 @@ SIM_RIG = Path(__file__).parents[3] / "configs" / "sim.toml"
 
 
 def sim_config(**physics: float) -> RigConfig:
+    """The sim rig with ``physics``, and a watchdog and a stall check that a loaded machine
+    cannot trip (at load ~40 the 2 s watchdog did): the verdicts are on the drive's timebase."""
     config = load_rig(SIM_RIG)
-    return dataclasses.replace(config, sim=dataclasses.replace(config.sim, physics=physics))
+    safety = dataclasses.replace(config.safety, watchdog_s=60.0, sensor_stall_s=60.0)
+    sim = dataclasses.replace(config.sim, physics=physics)
+    return dataclasses.replace(config, sim=sim, safety=safety)
 
 
 @contextmanager

@@ -7,9 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from labrig.positioning.drive import SCAN_SHARE, PositionerDrive
+from labrig.positioning.drive import SCAN_SHARE, PositionerDrive, suited_n
 from labrig.positioning.learning import LEARNED_FLOOR, STEP_WINDOW_CYCLES, DragLearner, StepLearner
+from labrig.waveforms import PowerDrive
 from sim_backend.physics import FrictionParams
+from sim_backend.physics.analytic import step_without_loss_rad
 
 RNG = np.random.default_rng(16)
 REST_NOISE_RAD = 1.4e-6  # one cycle's rest window: 68 samples of 11.6 µrad
@@ -96,3 +98,35 @@ def test_an_edge_steps_no_more_than_the_release_and_lands_exactly() -> None:
     assert edge[-1] == 0.0 and np.all(edge >= 0.0)  # never a round-off below the SPA's 0 V
     assert steps_daq_v.max() <= 0.25 + 1e-12
     assert edge.size == 8  # 37.3 V at 5 V per µs: the SPAs slip, the rotor stays
+
+
+@pytest.mark.parametrize(
+    ("load_g", "expected_n"), [(0.0, 16.0), (0.5, 10.0), (1.0, 7.0), (1.5, 5.0)]
+)
+def test_the_base_number_suits_the_load(load_g: float, expected_n: float) -> None:
+    """Fig. 10 (Zhang 2018): the best n falls with the load, 16-18, 10, 4-10, lower at 1.5 g
+    (measured: 16, 10, 8, 4); the analytic step without loss peaks at 17, 10, 7, 5, and the
+    drive's own n = 16 is the fastest rise allowed (the preflight passed it)."""
+    params = FrictionParams(load_kg=load_g * 1e-3)
+    drive = PowerDrive(amplitude_v=100.0, frequency_hz=500.0, n=16.0, rise_s=1e-3,
+                       return_s=20e-6)  # fmt: skip
+    n = suited_n(params, drive)
+    assert n == expected_n
+    chosen = step_without_loss_rad(params, 100.0, 1e-3, n)
+    assert chosen >= step_without_loss_rad(params, 100.0, 1e-3, 16.0)
+    if load_g == 1.5:  # n = 16 steps 43 µrad forward there: the suited drive ~3 times that
+        assert chosen > 3 * step_without_loss_rad(params, 100.0, 1e-3, 16.0)
+    assert suited_n(None, drive) is None  # a real rig: the plan's own drive
+
+
+def test_a_velocity_limit_stretches_a_scan() -> None:
+    """A raised cosine over span S in T peaks at π·S/(2T): at 2 mrad/s, 150 V (176 µrad)
+    takes 0.14 s instead of the stick limit's 0.28 ms."""
+    drive, _ = _drive(0.0)
+    volts = np.concatenate([[0.0], drive.scan(0.0, 150.0, max_velocity_rad_s=2e-3)])
+    velocity = np.abs(np.diff(volts)) * drive.stroke_rad_per_v * drive.rate_hz
+    assert velocity.max() <= 2e-3 * 1.001
+    assert volts.size / drive.rate_hz == pytest.approx(
+        np.pi * 150.0 * drive.stroke_rad_per_v / (2 * 2e-3), rel=1e-3
+    )
+    assert drive.scan(0.0, 150.0).size < 1000  # unlimited: the stick limit's pace

@@ -77,6 +77,18 @@ def test_backward_moves_learn_a_negative_step(load_g: float) -> None:
     assert math.isnan(out.learned_step_forward_rad)  # never stepped forward
 
 
+def test_under_1_5_g_the_move_steps_with_a_base_number_that_suits_the_load() -> None:
+    """The sequence's n = 16 steps 43 µrad forward at 1.5 g on the paper bench (stick-slip-
+    shoot, n* = 5): the move drives n = 5 and steps ~2.7 times that (Fig. 10: the best n
+    falls with the load)."""
+    with sim_rig(load_kg=1.5e-3) as rig:
+        done = move(rig, MoveSpec(2e-3, tolerance_rad=TOL))
+    out = done.positioner.outcome()
+    assert done.result.status is RunStatus.COMPLETE and out.within_tolerance, out
+    assert out.drive_n == 5.0
+    assert out.learned_step_forward_rad > 100e-6
+
+
 def test_a_bench_whose_step_grows_20_percent_mid_move_still_converges() -> None:
     """The SPA's stroke grows by 20 % 40 ms into the coarse phase: the step learned is the
     new one (a reference move on that bench says which), and the move still parks within
@@ -207,6 +219,17 @@ def test_a_velocity_limit_slows_the_coarse_steps_and_is_kept() -> None:
     (coarse,) = [p for p in out.phases if p.name == "coarse"]
     travelled = out.steps * out.learned_step_forward_rad
     assert travelled / (coarse.end_s - coarse.start_s) <= 2e-3 * 1.05
+    # the fine phase's scans too: the rotor follows the SPA (k = 1.17 µrad/V), so no scan
+    # sample steps the SPA faster than the limit; edges (>= 1 V a sample at the SPA) slip
+    # the SPA under the rotor, which stays
+    drive = done.positioner.drive
+    written = np.concatenate(done.record.drive) * drive.gain_v_per_v
+    (fine,) = [p for p in out.phases if p.name == "fine"]
+    span = written[round(fine.start_s * drive.rate_hz) : round(fine.end_s * drive.rate_hz)]
+    steps_v = np.abs(np.diff(span))
+    scans = steps_v[(steps_v > 0) & (steps_v < 1.0)]
+    assert scans.size > 100  # it scanned
+    assert scans.max() * drive.stroke_rad_per_v * drive.rate_hz <= 2e-3 * 1.01
 
 
 def test_a_velocity_below_one_step_within_the_timeout_fails_before_it_steps() -> None:
