@@ -117,20 +117,32 @@ def _check_physics(config: RigConfig, file: str) -> None:
         physics_params(config.sim.preset, config.sim.physics)
     except ConfigError as exc:
         raise ConfigError(f"{file}: sim.physics: {exc}") from None
+    if config.sim.preset_physics and config.sim.preset_file is None:
+        raise ConfigError(
+            f"{file}: sim.preset_physics is a preset file's values, set when the rig is loaded: "
+            'name the file as [sim] preset = "FILE.toml" instead'
+        )
 
 
 def inline_preset_file(config: RigConfig, rig_folder: Path) -> RigConfig:
     """A rig whose ``sim.preset`` names a preset file (relative to the rig file's folder):
     the file's parameters put into ``sim.physics`` under the rig's own overrides, the preset
-    the base they apply to, the file's absolute path kept as ``sim.preset_file``."""
+    the base they apply to, the file's absolute path kept as ``sim.preset_file`` and its own
+    values as ``sim.preset_physics``."""
     sim = config.sim
     if not sim.preset.endswith(".toml"):
         return config
     from labrig.twin.preset import read_physics
 
     path = (rig_folder / sim.preset).resolve()
-    physics = {**read_physics(str(path)), **sim.physics}
-    inlined = dataclasses.replace(sim, preset="paper", preset_file=str(path), physics=physics)
+    own = read_physics(str(path))
+    inlined = dataclasses.replace(
+        sim,
+        preset="paper",
+        preset_file=str(path),
+        preset_physics=own,
+        physics={**own, **sim.physics},
+    )
     return dataclasses.replace(config, sim=inlined)
 
 

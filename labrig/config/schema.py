@@ -148,6 +148,11 @@ class SimConfig:
     physics: dict[str, float] = field(
         default_factory=dict, metadata=limits(doc="overrides of the preset's parameters")
     )
+    # The preset file's own values (in `physics` too, under the rig's overrides), kept apart
+    # so that identify holds what the operator gave, not a simulated bench's hidden truth.
+    preset_physics: dict[str, float] = field(
+        default_factory=dict, metadata=limits(doc="the preset file's values, set at load")
+    )
 
 
 @dataclass(frozen=True)

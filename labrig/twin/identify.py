@@ -168,12 +168,13 @@ def read_runs(path: Path, numbers: Sequence[int] | None = None) -> tuple[list[Ru
 
 
 def rig_physics(config: RigConfig) -> FrictionParams:
-    """The rig's values of everything the fit holds, and its starting point: the rig's named
-    preset, never a simulated bench's own [sim.physics] (the truth a test hides); a real rig's
-    motor section gives its contact radius and stroke."""
+    """The rig's values of everything the fit holds, and its starting point: the rig's preset
+    with its preset file's values (`sim.preset_physics`), never a simulated bench's own
+    [sim.physics] overrides (the truth a test hides); a real rig's motor section gives its
+    contact radius and stroke."""
     from labrig.config.resolve import physics_params
 
-    params = physics_params(config.sim.preset, {})
+    params = physics_params(config.sim.preset, config.sim.preset_physics)
     if config.uses_sim:
         return params
     motor = config.motor

@@ -48,6 +48,16 @@ def test_the_recorded_rig_config_reads_back_after_the_preset_file_is_gone(
         config.sim.preset, config.sim.physics
     )
     assert again.sim.preset_file == config.sim.preset_file  # where it came from, on record
+    # the file's own values apart from the rig's overrides (what labrig identify holds)
+    assert again.sim.preset_physics == {"inertia_kg_m2": 2.5e-9, "static_friction": 0.21}
+
+
+def test_preset_physics_without_its_file_is_refused(tmp_path: Path) -> None:
+    rig = tmp_path / "rig.toml"
+    rig.write_text("[sim.preset_physics]\npreload_n = 0.08\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="set when the rig is loaded") as refused:
+        load_rig(rig)
+    assert "\n" not in str(refused.value)
 
 
 def test_a_missing_preset_file_is_one_line_naming_the_rig(tmp_path: Path) -> None:

@@ -245,6 +245,28 @@ def test_runs_without_cycles_and_files_without_runs_are_refused(
     assert capsys.readouterr().err.count("\n") == 1
 
 
+def test_a_rigs_preset_file_is_what_it_holds(tmp_path: Path) -> None:
+    """A rig naming its preset file (the only way a real rig gives its preload, load arm and
+    resonance): the recording's rig copy has the file inlined into [sim.physics] with the
+    hidden truth, yet identify holds (and starts from) the file's values, not the paper's nor
+    the hidden ones."""
+    bench = {"preload_n": 0.08, "load_arm_m": 0.003, "spa_resonance_hz": 80e3}
+    own = "".join(f"{k} = {v!r}\n" for k, v in bench.items())
+    (tmp_path / "bench.toml").write_text("[sim.physics]\n" + own, encoding="utf-8")
+    rig = _rig(tmp_path)
+    text = rig.read_text(encoding="utf-8").replace('preset = "paper"', 'preset = "bench.toml"')
+    rig.write_text(text, encoding="utf-8")
+    sequence = _fit_sequence(tmp_path, "[0.0]")
+    short = sequence.read_text(encoding="utf-8").replace("n = [3, 8, 14, 22]", "n = [8]")
+    sequence.write_text(short.replace("cycles = 6", "cycles = 2"), encoding="utf-8")
+    data, config = ident.read_runs(_record(tmp_path, sequence, "bench"))
+    held = ident.rig_physics(config)
+    assert {k: getattr(held, k) for k in bench} == bench
+    assert data[0].preload_n == 0.08
+    start = {k: getattr(held, k) for k in HIDDEN}
+    assert start == {k: getattr(PRESETS["paper"], k) for k in HIDDEN}  # not the hidden truth
+
+
 def test_a_fixed_load_is_read_from_the_sequence(tmp_path: Path) -> None:
     """A load in the sequence's [physics] (one weight for the whole session, as each session
     of a recording through the real drivers has) is not among the run's parameters: identify
