@@ -223,6 +223,9 @@ class _Worker:
         return not self._thread.is_alive()
 
 
+_NO_END = "the engine's thread ended without a result (see the terminal)"
+
+
 def _error_text(exc: Exception) -> tuple[str, str]:
     """One line, and a bug's traceback (a refusal needs none)."""
     text = one_line(exc) or type(exc).__name__
@@ -436,11 +439,20 @@ class MovePanel(QWidget):
 
         def task() -> None:
             error = details = ""
+            done: MoveDone | None = None
             try:
-                move.session(rig, worker.control)
-            except Exception as exc:  # a refusal at the start, or a bug: said, never hung
-                error, details = _error_text(exc)
-            self.signals.finished.emit(_move_done(move, watcher, error, details))
+                try:
+                    move.session(rig, worker.control)
+                except Exception as exc:  # a refusal at the start, or a bug: said, never hung
+                    error, details = _error_text(exc)
+                done = _move_done(move, watcher, error, details)
+            except Exception as exc:  # a bug building the result: the move ended all the same
+                bug, trace = _error_text(exc)
+                done = MoveDone(None, _move_end(move, watcher), None, error or bug, details + trace)
+            finally:  # on every path, or the panel stays busy and the window cannot close
+                self.signals.finished.emit(
+                    done or MoveDone(None, _move_end(move, watcher), None, error or _NO_END)
+                )
 
         worker = _Worker(task)
         self._start_plots(spec.tolerance_rad)
@@ -473,8 +485,10 @@ class MovePanel(QWidget):
                     error = end.reason if end is not None else "the read did not run"
             except Exception as exc:
                 error, details = _error_text(exc)
-            end = end or (watcher.ends[-1] if watcher.ends else None)
-            self.signals.finished.emit(WhereDone(reading, end, error, details))
+            finally:  # on every path, or the panel stays busy and the window cannot close
+                end = end or (watcher.ends[-1] if watcher.ends else None)
+                error = error or ("" if reading is not None else _NO_END)
+                self.signals.finished.emit(WhereDone(reading, end, error, details))
 
         worker = _Worker(task)
         self.where_label.setText("reading where the rotor is…")
@@ -651,12 +665,17 @@ class MovePanel(QWidget):
         self.logged.emit(text)
 
 
+def _move_end(move: Move, watcher: MoveWatcher) -> SessionEnd | None:
+    """How the move's session ended (None: it never started)."""
+    end = move.engine.end if move.engine is not None else None
+    return end or (watcher.ends[0] if watcher.ends else None)
+
+
 def _move_done(move: Move, watcher: MoveWatcher, error: str, details: str) -> MoveDone:
     """`labrig move --json`'s object for the move (`as_json`), its end, why it fell short."""
     from labrig.cli.move_cmd import as_json
 
-    end = move.engine.end if move.engine is not None else None
-    end = end or (watcher.ends[0] if watcher.ends else None)
+    end = _move_end(move, watcher)
     if end is None or not move.made:
         return MoveDone(None, end, None, error, details)
     ran = SimpleNamespace(end=end, safe=(watcher.ends or [end])[-1].safe)

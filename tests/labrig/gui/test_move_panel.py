@@ -22,6 +22,7 @@ import pytest
 from PySide6.QtCore import Qt
 from pytestqt.qtbot import QtBot
 
+import labrig.gui.move_panel
 import labrig.recording
 from labrig.gui.move_panel import MoveDone, MovePanel, PhaseEntered, WhereDone
 from labrig.gui.rig_panel import Output
@@ -275,3 +276,41 @@ def test_closing_the_window_mid_move_stops_it_at_the_safe_state_first(
     assert (done.end.status, done.end.ended_by) == (RunStatus.ABORTED, EndedBy.GUI_CLOSE)
     assert done.end.safe.at_zero
     assert not window.session.connected  # the rig released once the move had stopped
+
+
+def test_a_move_whose_result_cannot_be_built_still_ends_and_the_window_closes(
+    qtbot: QtBot, panel: MovePanel, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A bug in building the move's result (labrig move's JSON, its outcome: no real state
+    makes them raise today, so the builder is made to) must not kill the engine's thread
+    silently: the panel gets its end anyway, goes idle, and a window closed mid-move closes
+    once the safe state is reached, releasing the rig."""
+
+    def broken(*args: object) -> MoveDone:
+        raise RuntimeError("cannot build the result")
+
+    monkeypatch.setattr(labrig.gui.move_panel, "_move_done", broken)
+    window = window_of(panel)
+    asked = threading.Event()
+
+    def hold_in_coarse(entered: PhaseEntered) -> None:  # on the engine's thread
+        if entered.phase is MovePhase.COARSE:
+            asked.wait(RUN_TIMEOUT_MS / 1000)
+
+    panel.signals.phase.connect(hold_in_coarse, Qt.ConnectionType.DirectConnection)
+    type_into(qtbot, panel.target, "20")
+    with (
+        qtbot.waitSignal(window.closed, timeout=RUN_TIMEOUT_MS),
+        qtbot.waitSignal(panel.done, timeout=RUN_TIMEOUT_MS) as blocker,
+    ):
+        click(qtbot, panel.go_button)
+        qtbot.waitUntil(lambda: panel.phase_label.text() == "coarse", timeout=RUN_TIMEOUT_MS)
+        window.close()  # waits for the move's end, which must come
+        asked.set()
+    done = blocker.args[0]
+    assert isinstance(done, MoveDone) and done.shown is None
+    assert done.error == "cannot build the result" and "RuntimeError" in done.details
+    assert done.end is not None and done.end.ended_by is EndedBy.GUI_CLOSE
+    assert done.end.safe.at_zero
+    assert not panel.busy and not window.running
+    assert not window.session.connected  # the rig released
