@@ -116,44 +116,90 @@ def test_a_study_writes_one_row_per_point_with_units_and_nexus_attributes(tmp_pa
 KILLER = """
 import os, signal, sys
 from pathlib import Path
+from labrig.twin import study_file
 from labrig.twin.study import cluster_client, run_study
 from labrig.twin.study_spec import load_study
 
-def kill_after(p):
-    if p.done >= int(sys.argv[3]):
-        os.kill(os.getpid(), signal.SIGKILL)
+WHERE, AT = sys.argv[3], int(sys.argv[4])
 
+def die():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+class DieAfter:
+    # an h5py dataset or file that does what it is asked, then SIGKILLs the process
+    def __init__(self, target):
+        self._target = target
+    def __getattr__(self, name):
+        return getattr(self._target, name)
+    def __setitem__(self, key, value):
+        self._target[key] = value
+        die()
+    def flush(self):
+        self._target.flush()
+        die()
+
+class KilledWriter(study_file.StudyWriter):
+    # killed inside its AT-th write: after its first column's rows ("mid-rows"), after the
+    # rows' flush ("rows-flushed"), after the done flags' write, before their flush
+    # ("flags-written")
+    writes = 0
+    def write(self, rows, columns):
+        KilledWriter.writes += 1
+        if KilledWriter.writes == AT and WHERE != "progress":
+            print(rows.tolist(), flush=True)
+            if WHERE == "mid-rows":
+                first = next(iter(columns))
+                self._columns[first] = DieAfter(self._columns[first])
+            elif WHERE == "rows-flushed":
+                self._file = DieAfter(self._file)
+            else:
+                self._columns[study_file.DONE] = DieAfter(self._columns[study_file.DONE])
+        super().write(rows, columns)
+
+def kill_after(p):  # "progress": rows and flags written and flushed
+    if WHERE == "progress" and p.done >= AT * 2:
+        die()
+
+study_file.StudyWriter = KilledWriter
 with cluster_client(None, 1, processes=False) as client:
     run_study(load_study(Path(sys.argv[1])), Path(sys.argv[2]), client, kill_after)
 """
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL")
+@pytest.mark.parametrize("where", ["progress", "mid-rows", "rows-flushed", "flags-written"])
 def test_a_study_killed_with_sigkill_opens_and_resumes_losing_no_finished_point(
-    tmp_path: Path,
+    tmp_path: Path, where: str
 ) -> None:
-    """The writer is killed (SIGKILL, in the process: no cleanup of any kind) once 8 of 24
-    points are done; the file opens, its done rows are whole, and a restart computes exactly
-    the others: the result is the uninterrupted study's, row for row."""
+    """The writer is killed (SIGKILL, in the process: no cleanup of any kind) in its 4th batch
+    of 2 points of 24: once it is written and flushed (progress), or inside the write: after
+    the batch's first column, after the rows' flush, after the done flags' write but before
+    their flush. The file opens; every done row is the uninterrupted study's; a batch killed
+    before its flags were written is not done; a restart computes exactly the rows not done:
+    the result is the uninterrupted study's, row for row."""
     text = GRID.replace("[0.0, 1e-3, 3e-3]", "[0.0, 0.5e-3, 1e-3, 1.5e-3]").replace(
         "[4.0, 10.0, 16.0]", "[2.0, 6.0, 10.0, 14.0, 18.0, 24.0]"
     )
     path, out = write(tmp_path, text), tmp_path / "killed.h5"
-    killed = subprocess.run([sys.executable, "-c", KILLER, str(path), str(out), "8"], check=False)
-    assert killed.returncode == -signal.SIGKILL
-    with read_results(out) as data:
-        done_before = int(data["done"][()].sum())
-        steps = data["mean_step_rad"][()]
-    assert 8 <= done_before < 24
+    command = [sys.executable, "-c", KILLER, str(path), str(out), where, "4"]
+    killed = subprocess.run(command, check=False, capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
     study = load_study(path)
-    with cluster_client(None, 2, processes=False) as client:
-        final = run_study(study, out, client)
-    assert (final.computed, final.done) == (24 - done_before, 24)
     expected = evaluate(study.setting, study.design.names, study.design.values(np.arange(24)))
     with read_results(out) as data:
+        done = data["done"][()].astype(bool)
+        steps = data["mean_step_rad"][()]
+    assert 6 <= int(done.sum()) < 24
+    assert np.array_equal(steps[done], expected["mean_step_rad"][done])
+    if where in ("mid-rows", "rows-flushed"):
+        batch = [int(x) for x in killed.stdout.strip("[]\n").split(",")]
+        assert len(batch) == 2 and not done[batch].any()
+    with cluster_client(None, 2, processes=False) as client:
+        final = run_study(study, out, client)
+    assert (final.computed, final.done) == (24 - int(done.sum()), 24)
+    with read_results(out) as data:
         assert np.array_equal(data["mean_step_rad"][()], expected["mean_step_rad"])
-        done_rows = ~np.isnan(steps)
-        assert np.array_equal(steps[done_rows], expected["mean_step_rad"][done_rows])
+        assert data["done"][()].all()
 
 
 def test_a_file_of_another_study_or_being_written_is_refused(tmp_path: Path) -> None:
