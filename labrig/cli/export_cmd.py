@@ -88,7 +88,7 @@ def summary(rec: Recording) -> tuple[list[str], list[list[Any]]]:
     runs = rec.runs
     parameters = [r.parameters for r in runs]
     names = list(dict.fromkeys(k for p in parameters for k in p))
-    steps = [r.steps for r in runs]
+    steps = [r.decided_steps() for r in runs]  # the mode `labrig run` said
     moves = [r.move for r in runs]
     move_fields = [f.name for f in dataclasses.fields(MoveRecord) if f.name not in _NOT_SCALAR]
     move_fields = move_fields if any(moves) else []

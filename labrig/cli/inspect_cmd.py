@@ -1,4 +1,5 @@
-"""`labrig inspect FILE.h5 [--run N] [--json]`: what a recording holds, without loading samples."""
+"""`labrig inspect FILE.h5 [--run N] [--json]`: what a recording holds; a run's samples are
+read only to decide its mode (`Run.decided_steps`) and, with --run, its streams' flags."""
 
 from __future__ import annotations
 
@@ -146,7 +147,7 @@ def run_details(run: Run) -> dict[str, Any]:
 
 
 def _run_summary(run: Run) -> dict[str, Any]:
-    steps = run.steps
+    steps = run.decided_steps()  # the mode `labrig run` said: reads the run's samples
     move = run.move
     return {
         "number": run.number,

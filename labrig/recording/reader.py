@@ -167,6 +167,7 @@ class Run:
         self.name = name  # "session_0001/run_0001"
         self.path = "/" + name
         self._recording, self._group = recording, group
+        self._decided: tuple[int, str | None] | None = None  # (cycles, mode): decided_steps
 
     # --- metadata ---------------------------------------------------------------------
 
@@ -347,9 +348,9 @@ class Run:
 
     @property
     def steps(self) -> StepSummary | None:
-        """The step analysis table; None if the run recorded none (yet). Its mode is the one
-        the run's analysis decided (the ensemble of its cycles, analysed again from the
-        recorded sensor blocks: `labrig.recording.reanalysis`), as `labrig run` printed it."""
+        """The step analysis table as recorded; None if the run recorded none (yet). Its
+        mode is its cycles' most frequent one: no sample is read (`decided_steps` gives the
+        mode the run's analysis decided)."""
         with self._reading(layout.STEPS):
             group = self._group[layout.STEPS]
             frequency_hz = float(self.read(group["frequency_hz"]))
@@ -357,8 +358,20 @@ class Run:
                 return None
             names = [c.name for c in CYCLE_COLUMNS if c.name in group]  # derived: if recorded
             cycles = cycles_of({name: self.read(group[name]) for name in names})
-        stats = StepStats.of(cycles)
-        return StepSummary(cycles, frequency_hz, stats, recorded_mode(self, stats, cycles))
+        return StepSummary(cycles, frequency_hz, StepStats.of(cycles))
+
+    def decided_steps(self) -> StepSummary | None:
+        """`steps` with the mode the run's analysis decided, as `labrig run` printed it (the
+        ensemble of its cycles, analysed again from the recorded sensor blocks:
+        `labrig.recording.reanalysis`). That reads the run's whole sensor stream, so only
+        what reports a run's mode calls it (inspect, export --summary, run --json); it is
+        decided once per Run and step table (a run being recorded adds cycles)."""
+        steps = self.steps
+        if steps is None:
+            return None
+        if self._decided is None or self._decided[0] != steps.count:
+            self._decided = (steps.count, recorded_mode(self, steps.stats, steps.cycles))
+        return dataclasses.replace(steps, point_mode=self._decided[1])
 
     def read(self, dataset: h5py.Dataset, stop: int | None = None) -> np.ndarray:
         """A dataset's values (the first ``stop``), fresh if the file is being recorded."""
