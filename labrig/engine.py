@@ -200,11 +200,8 @@ class Engine:
         try:
             for listener in self.listeners:
                 listener.session_started(self.plans, self.rig)
-            self._start_from_held_level()
-            if self.energise:
-                self.rig.amplifier.enable()
-            if self.zero_sensor:
-                self.rig.sensor.zero()
+            if not self.control.aborted:  # asked before the start (the GUI's Stop after Go):
+                self._start()  # nothing energised; the finally makes safe and records it
             for number, plan in enumerate(self.plans, start=1):
                 if self.control.aborted:
                     break
@@ -230,6 +227,14 @@ class Engine:
             for listener in self.listeners:
                 listener.session_finished(self.end)
         return results
+
+    def _start(self) -> None:
+        """From what the card holds to the amplifier enabled and the sensor zeroed."""
+        self._start_from_held_level()
+        if self.energise:
+            self.rig.amplifier.enable()
+        if self.zero_sensor:
+            self.rig.sensor.zero()
 
     def _start_from_held_level(self) -> None:
         """Before the first output: refuse a level nobody knows; release one an earlier

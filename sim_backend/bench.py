@@ -323,6 +323,7 @@ class _AmplifierState:
     def __init__(self, spec: AmplifierSpec, rate_hz: float) -> None:
         self.spec = spec
         self.enabled = True
+        self.enables = 0  # times the enable input was asserted: what energised the SPAs
         self.fault: str | None = None
         self.slew = SlewLimiter(spec.slew_limit_v_per_s, rate_hz)
         self.low_pass = OnePoleLowPass(spec.bandwidth_hz, rate_hz)

@@ -22,6 +22,7 @@ class SimAmplifier(Amplifier):
     def enable(self) -> None:
         require_no_fault(self._bench.amp.fault, "simulated MX200")
         self._bench.amp.enabled = True
+        self._bench.amp.enables += 1
 
     def disable(self) -> None:
         self._bench.amp.enabled = False

@@ -40,6 +40,7 @@ class BenchDio:
         self.driven[_key(line)] = high
         if _key(line) == self._enable:
             self.bench.amp.enabled = high == self._enable_active_high
+            self.bench.amp.enables += self.bench.amp.enabled
 
     def level(self, line: str) -> bool:
         if _key(line) == self._fault:

@@ -229,6 +229,40 @@ def test_abort_mid_run_leaves_0_v_and_an_aborted_record(tmp_path: Path) -> None:
         assert drive is not None and drive.daq_v("ao0")[-1] >= 0  # the record holds the drive
 
 
+def test_an_abort_before_the_run_starts_never_energises_the_spas(tmp_path: Path) -> None:
+    """The GUI's Stop (or Esc, or a close) between Go and the engine's start: the session
+    ends aborted at the safe state, recorded so, and the amplifier is never enabled (the
+    simulated MX200 counts every time its enable input is asserted) nor anything output."""
+    from labrig.run_record import RecordingListener
+
+    seq = load_sequence(sequence_file(tmp_path, "[run]\ncycles = 5\n[sweep]\nn = [4, 8]\n"))
+    rig = build_rig(load_rig(None))
+    control = RunControl()
+    control.abort()
+    recording, seen = RecordingListener(tmp_path / "r.h5", seq), Seen()
+    assert Engine(rig, seq, control=control, listeners=[recording, seen]).run() == []
+    recording.close()
+    bench = rig.bench
+    assert bench is not None
+    assert bench.amp.enables == 0 and bench.ao.generated == 0
+    assert not rig.amplifier.enabled
+    end = seen.end
+    assert end is not None
+    assert (end.status, end.ended_by, end.reason) == (
+        RunStatus.ABORTED,
+        EndedBy.OPERATOR,
+        "aborted by the operator",
+    )
+    assert (end.planned, end.done) == (2, 0) and end.safe.at_zero
+    with labrig.recording.open(tmp_path / "r.h5") as f:
+        assert [r.end_state for r in f.runs] == ["not-run", "not-run"]
+        (session,) = f.sessions
+        record = session.record
+        assert record is not None
+        assert (record.status, record.ended_by, record.runs_done) == ("aborted", "operator", 0)
+        assert record.safe_state.at_zero and record.safe_state.amplifier == "disabled"
+
+
 def test_amplifier_fault_mid_run_fails_the_run_at_0_v(tmp_path: Path) -> None:
     seq = sequence_file(tmp_path, "[run]\ncycles = 30\n")
     rig = build_rig(load_rig(None))
