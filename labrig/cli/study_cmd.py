@@ -89,6 +89,8 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         f"{out}: {final.done}/{final.total} points done "
         f"({final.computed} computed now, {rate:.0f} points/s)"
     )
+    if final.done == final.total:
+        _refuse_all_refused(study, out)
     if args.plot:
         from labrig.twin.heatmap import heat_map, render_png
 
@@ -96,6 +98,24 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         render_png(heat_map(out, *args.plot), png)
         print(f"heat map: {png}")
     return 0
+
+
+def _refuse_all_refused(study: Any, out: Path) -> None:
+    """A study whose every point was refused (a drive or physics the model cannot run) is a
+    failure, not a file of NaNs: said with the first point's reason."""
+    import numpy as np
+
+    from drivers.errors import LabrigError
+    from labrig.twin.points import STATUS, STATUS_OK, refusal
+    from labrig.twin.study_file import read_results
+
+    with read_results(out) as data:
+        if (data[STATUS][()] == STATUS_OK).any():
+            return
+    first = study.design.values(np.arange(1))[0]
+    named = ", ".join(f"{n} = {v:g}" for n, v in zip(study.design.names, first, strict=True))
+    why = refusal(study.setting, study.design.names, first)
+    raise LabrigError(f"every point of {study.path} was refused; the first ({named}): {why}")
 
 
 def _check_plot(study: Any, plot: list[str]) -> None:

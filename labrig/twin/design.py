@@ -17,7 +17,10 @@ METHODS = ("grid", "random", "lhs")
 # Random numbers are drawn per block of this many indices from a generator seeded with
 # (seed, block): any index's values are computed without drawing those of all before it.
 RANDOM_BLOCK = 4096
-MAX_POINTS = 100_000_000
+# At most this many points: the file is laid out whole (every column allocated and filled,
+# ~8 B an axis or result per point: ~1 GB at 4 axes), and a Latin hypercube holds a
+# permutation per axis on the client (8 B an axis per point: 320 MB at 4 axes).
+MAX_POINTS = 10_000_000
 
 
 @dataclass(frozen=True)

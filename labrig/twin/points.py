@@ -9,12 +9,13 @@ batch of thousands costs one task.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from drivers.errors import ConfigError
+from drivers.errors import ConfigError, one_line
 from labrig.analysis.steps import MODES
 from labrig.waveforms import WAVEFORMS
 from labrig.waveforms import parameters as waveform_parameters
@@ -86,40 +87,55 @@ def evaluate(setting: Setting, names: tuple[str, ...], values: np.ndarray) -> di
     columns, `MODE` and `STATUS`, one entry per row. A point whose physics or drive is
     refused (a load the preload cannot hold, a rise longer than the period) is NaN with its
     status, never an error: a design may well reach past what the model describes."""
-    from labrig.config.resolve import physics_params
-    from labrig.sequence import DriveSpec
-    from labrig.simulation import simulate_cycles
-
     rows = values.shape[0]
     out: dict[str, Any] = {r: np.full(rows, np.nan) for r in RESULT_NAMES}
     out[MODE] = np.full(rows, -1, dtype=np.int8)
     out[STATUS] = np.zeros(rows, dtype=np.int8)
-    physics_keys, drive_keys = set(physics_names()), set(drive_names())
-    fixed = dict(setting.fixed)
     for i in range(rows):
-        point = fixed | dict(zip(names, (float(v) for v in values[i]), strict=True))
-        try:
-            params = physics_params(
-                setting.preset, {k: v for k, v in point.items() if k in physics_keys}
-            )
-        except ConfigError:
-            out[STATUS][i] = STATUS_PHYSICS
-            continue
-        try:
-            given = {k: v for k, v in point.items() if k in drive_keys}
-            drive = DriveSpec(setting.waveform, **given).build()
-            cycles = list(simulate_cycles(params, drive, setting.rate_hz, setting.cycles))
-        except ConfigError:
-            out[STATUS][i] = STATUS_DRIVE
+        status, _, frequency_hz, cycles = _simulated(setting, names, values[i])
+        out[STATUS][i] = status
+        if status != STATUS_OK:
             continue
         steady = cycles[1:]  # the first starts from rest
         steps = np.array([c.step_rad for c in steady])
         out["mean_step_rad"][i] = steps.mean()
         out["std_step_rad"][i] = steps.std()
-        out["mean_velocity_rad_s"][i] = steps.mean() * drive.frequency_hz
+        out["mean_velocity_rad_s"][i] = steps.mean() * frequency_hz
         out["mean_overshoot_rad"][i] = np.mean([c.overshoot_rad for c in steady])
         out["mean_loss_rad"][i] = np.mean([c.loss_rad for c in steady])
         modes = [c.mode for c in steady if c.mode in MODES]
         if modes:
             out[MODE][i] = MODES.index(max(MODES, key=modes.count))
     return out
+
+
+def refusal(setting: Setting, names: tuple[str, ...], values: np.ndarray) -> str | None:
+    """Why the point ``values`` is refused (its status and the model's line), None if not."""
+    status, reason, _, _ = _simulated(setting, names, values)
+    return None if status == STATUS_OK else f"{STATUSES[status]}: {reason}"
+
+
+def _simulated(
+    setting: Setting, names: tuple[str, ...], values: np.ndarray
+) -> tuple[int, str, float, list[Any]]:
+    """One point: (status, why it is refused, drive frequency in Hz, its cycles)."""
+    from labrig.config.resolve import physics_params
+    from labrig.sequence import DriveSpec
+    from labrig.simulation import simulate_cycles
+
+    point = dict(setting.fixed) | dict(zip(names, (float(v) for v in values), strict=True))
+    physics_keys = set(physics_names())
+    try:
+        params = physics_params(
+            setting.preset, {k: v for k, v in point.items() if k in physics_keys}
+        )
+    except ConfigError as exc:
+        return STATUS_PHYSICS, one_line(exc), math.nan, []
+    try:
+        drive_keys = set(drive_names())
+        given = {k: v for k, v in point.items() if k in drive_keys}
+        drive = DriveSpec(setting.waveform, **given).build()
+        cycles = list(simulate_cycles(params, drive, setting.rate_hz, setting.cycles))
+    except ConfigError as exc:
+        return STATUS_DRIVE, one_line(exc), math.nan, []
+    return STATUS_OK, "", drive.frequency_hz, cycles

@@ -2,8 +2,10 @@
 
 The client (this process) owns the file: it hands each worker task a batch of point indices
 with their values, writes the rows as batches come back (in any order), and keeps a bounded
-number of batches in flight, so memory stays flat however many points the design has. A
-restarted study skips every row the file has done (`study_file`).
+number of batches in flight, so the batches' memory stays flat however many points the
+design has (what grows with it, the done flags and a Latin hypercube's permutations, is why a
+design has at most `design.MAX_POINTS`). A restarted study skips every row the file has
+done (`study_file`).
 """
 
 from __future__ import annotations

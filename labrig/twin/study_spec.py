@@ -37,6 +37,9 @@ from labrig.twin.points import Setting, drive_names, physics_names
 
 STUDY_KEYS = ("design", "points", "seed", "cycles", "rate_hz", "preset", "batch")
 DEFAULT_BATCH = 200  # ~0.2-1 s of a worker's time at 20 cycles and 1 MS/s
+# the simulation's sample rate: 10x the PCI-6733's 1 MS/s AO (a twin may model a faster DAQ);
+# 0 or a typo (1e12) would make every point "drive refused" or take forever
+MAX_RATE_HZ = 10e6
 
 
 @dataclass(frozen=True)
@@ -96,7 +99,7 @@ def load_study(path: Path) -> Study:
         waveform=str(waveform),
         fixed=tuple((k, _number(where, f"fixed.{k}", v)) for k, v in fixed.items()),
         cycles=_integer(where, "study.cycles", study.get("cycles", 20), 2, 100_000),
-        rate_hz=_number(where, "study.rate_hz", study.get("rate_hz", 1e6)),
+        rate_hz=_rate(where, study.get("rate_hz", 1e6)),
     )
     setting.check(where)
     seed = _integer(where, "study.seed", study.get("seed", 0), 0, 2**63 - 1)
@@ -152,6 +155,16 @@ def _number(where: str, key: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(f"{where}: {key} = {value!r}: expected a finite number")
     return float(value)
+
+
+def _rate(where: str, value: Any) -> float:
+    rate_hz = _number(where, "study.rate_hz", value)
+    if not 0 < rate_hz <= MAX_RATE_HZ:
+        raise ConfigError(
+            f"{where}: study.rate_hz = {rate_hz:g}: expected a sample rate above 0 and at most "
+            f"{MAX_RATE_HZ:g} Hz (the PCI-6733 runs at 1e6)"
+        )
+    return rate_hz
 
 
 def _integer(where: str, key: str, value: Any, low: int, high: int) -> int:

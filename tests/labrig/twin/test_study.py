@@ -257,6 +257,18 @@ def test_without_a_file_lock_a_file_marked_open_for_writing_is_refused_not_clear
         ("[study]\ndesign = 'random'\npoints = 10\n[axes]\nn = { low = 3, high = 2 }", "below"),
         ("[study]\n[axes]\nn = { start = 1, stop = 2, num = 2 }\n[fixed]\nn = 3.0", "both"),
         ("[study]\ndesign = 'lhs'\n[axes]\nn = { low = 1, high = 2 }", "study.points"),
+        ("[study]\nrate_hz = 0\n[axes]\nn = { values = [2.0] }", "study.rate_hz = 0"),
+        ("[study]\nrate_hz = 1e12\n[axes]\nn = { values = [2.0] }", "at most 1e+07 Hz"),
+        # 10^7 points at most: the file is laid out whole, an LHS holds a permutation per axis
+        (
+            "[study]\ndesign = 'lhs'\npoints = 10_000_001\n[axes]\nn = { low = 1, high = 2 }",
+            "1..10,000,000",
+        ),
+        (
+            "[study]\n[axes]\nn = { start = 1, stop = 2, num = 4000 }\n"
+            "load_kg = { start = 0, stop = 1e-3, num = 4000 }",
+            "16,000,000 points",
+        ),
     ],
 )
 def test_a_bad_study_file_is_one_line_and_exit_2(
@@ -265,6 +277,27 @@ def test_a_bad_study_file_is_one_line_and_exit_2(
     assert main(["study", str(write(tmp_path, text)), "--threads"]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_a_study_whose_every_point_is_refused_says_so_and_fails(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No frequency of the axis is a whole number of samples a period at 1 MS/s: every row is
+    "drive refused"; the file is kept (each row done, NaN), the command fails in one line with
+    the first point and its reason, not a success exit over a file of NaNs."""
+    text = GRID.replace("frequency_hz = 500.0\n", "").replace(
+        "n = { values = [4.0, 10.0, 16.0] }", "frequency_hz = { values = [333.0, 777.0] }"
+    )
+    path, out = write(tmp_path, text), tmp_path / "r.h5"
+    assert main(["study", str(path), "--out", str(out), "--threads", "--workers", "1"]) == 1
+    captured = capsys.readouterr()
+    assert "6/6 points done" in captured.out
+    err = captured.err.splitlines()[-1]
+    assert "every point of" in err and "was refused" in err
+    assert "(load_kg = 0, frequency_hz = 333): drive refused: " in err
+    assert "Traceback" not in captured.err
+    with read_results(out) as data:
+        assert data["done"][()].all() and np.isnan(data["mean_step_rad"][()]).all()
 
 
 def test_the_cli_runs_a_study_and_draws_its_heat_map(
