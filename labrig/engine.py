@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drivers.errors import DeviceFault, LabrigError, OutputLevelUnknown, one_line
+from drivers.errors import DeviceFault, LabrigError, LimitError, OutputLevelUnknown, one_line
 from drivers.types import OutputMode, OutputSetup, SampleBlock
 from labrig.analysis.measured import MeasuredCycles
 from labrig.analysis.steps import CycleResult, StepSummary
@@ -149,8 +149,9 @@ class Engine:
         absolute reading, the reference of a move (``sensor.zero_m``). ``energise`` False:
         the amplifier stays disabled (a read of the rotor at rest, outputs at 0 V: after an
         abort nothing may energise the SPAs again). ``plans``: the plan of every point of
-        ``sequence``, made already by `plan_point` with this rig's output limits (the GUI's
-        check): preflighted here, not planned again."""
+        ``sequence``, made already by `plan_point` with this rig's config, output limits and
+        simulation (the GUI's check): preflighted here, not planned again; a plan made for
+        another rig is refused (`LimitError`: a bug of the caller)."""
         self.rig, self.sequence = rig, sequence
         self.source, self.zero_sensor, self.energise = source, zero_sensor, energise
         self.listeners = list(listeners)
@@ -172,17 +173,18 @@ class Engine:
     def _plan(self, point: Point, plan: PointPlan | None) -> PointPlan:
         """``point`` planned (or its ``plan``, made already), preflighted."""
         where = f"{self.sequence.path}: sequence point {point.index} {point.swept}"
-        if plan is not None and (plan.point != point or plan.limits != self.rig.output.limits):
-            raise ValueError(f"{where}: the plan given is of another point or output")
+        config, limits = self.rig.config, self.rig.output.limits
+        simulated = self.rig.simulated is not None
+        if plan is not None and not (
+            plan.point == point and plan.made_for(config, limits, simulated)
+        ):  # its checks hold for another rig: a bug of the caller, refused before any output
+            raise LimitError(
+                f"{where}: the plan given was made for another point, rig config, output "
+                "or simulation (a bug): not run"
+            )
         try:
             if plan is None:
-                plan = plan_point(
-                    self.rig.config,
-                    self.rig.output.limits,
-                    self.sequence.run,
-                    point,
-                    simulated=self.rig.simulated is not None,
-                )
+                plan = plan_point(config, limits, self.sequence.run, point, simulated=simulated)
             plan.require_preflight()
         except LabrigError as exc:
             raise type(exc)(f"{where}: {exc}") from None

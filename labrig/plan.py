@@ -49,7 +49,13 @@ class PointPlan:
     limits: OutputLimits | None  # the output's limits the checks were made with
     physics: dict[str, float | int]  # every physics parameter (simulated rigs), SI, recorded
     seed: int | None
+    config: RigConfig  # the rig config it was planned and checked with (gain, SPA limits, ...)
+    simulated: bool  # planned for a simulated rig (its physics resolved)
     params: FrictionParams | None = None  # the same physics, as the simulated bench takes it
+
+    def made_for(self, config: RigConfig, limits: OutputLimits | None, simulated: bool) -> bool:
+        """Planned and checked with this rig's config, output limits and simulation."""
+        return (self.config, self.limits, self.simulated) == (config, limits, simulated)
 
     @property
     def refused(self) -> list[Check]:
@@ -120,6 +126,8 @@ def plan_point(
         limits=limits,
         physics=physics,
         seed=config.sim.seed if simulated else None,
+        config=config,
+        simulated=simulated,
         params=params,
     )
 

@@ -97,8 +97,69 @@ def test_a_plan_of_another_output_or_point_is_a_bug(tmp_path: Path) -> None:
     moved = [dataclasses.replace(plans[0], point=dataclasses.replace(other, index=7))]
     try:
         for wrong in (unlimited, moved):
-            with pytest.raises(ValueError, match="the plan given is of another point or output"):
+            with pytest.raises(LimitError, match="the plan given was made for another point"):
                 Engine(rig, sequence, plans=wrong)
         assert rig.bench.ao.generated == 0  # type: ignore[union-attr]
     finally:
         rig.close()
+
+
+def test_a_plan_of_another_rig_config_or_simulation_is_refused_before_output(
+    tmp_path: Path,
+) -> None:
+    """Same point, same output limits, but checked with another config: here the amplifier
+    gives 10 V/V where this rig's gives 20 V/V, so the plan's DAQ volts (its SPA volts over
+    *that* gain) would put twice the volts the preflight priced on these SPAs. Or planned as
+    for a real rig (no physics resolved) on a simulated one. Refused, as a `LabrigError` (one
+    line in the GUI, not a traceback), before anything is output."""
+    path = tmp_path / "seq.toml"
+    path.write_text("[drive]\nn = 4\n[run]\ncycles = 2\n", encoding="utf-8")
+    sequence = load_sequence(path)
+    config = RigConfig()
+    assert config.amplifier.gain_v_per_v == 20.0
+    other = dataclasses.replace(
+        config, amplifier=dataclasses.replace(config.amplifier, gain_v_per_v=10.0)
+    )
+    rig = build_rig(config)
+    limits = rig.output.limits
+
+    def plans(config: RigConfig, *, simulated: bool) -> list[PointPlan]:
+        return [
+            plan_point(config, limits, sequence.run, p, simulated=simulated)
+            for p in sequence.points()
+        ]
+
+    try:
+        (elsewhere,) = plans(other, simulated=True)
+        (mine,) = plans(config, simulated=True)
+        assert elsewhere.drive_daq_v.max() == pytest.approx(2 * mine.drive_daq_v.max())
+        assert not elsewhere.refused  # it passes its own preflight: only the config tells
+        for wrong in ([elsewhere], plans(config, simulated=False)):
+            with pytest.raises(LimitError, match="made for another point, rig config"):
+                Engine(rig, sequence, plans=wrong)
+        assert rig.bench.ao.generated == 0  # type: ignore[union-attr]
+        assert Engine(rig, sequence, plans=[mine]).plans == [mine]  # its own: taken as it is
+    finally:
+        rig.close()
+
+
+def test_the_window_says_a_refused_plan_in_one_line(
+    qtbot: QtBot, window: MainWindow, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Were the window's check to plan with another config than the connected rig's (a bug),
+    Run is refused in one line of the log (a `LabrigError`, not a traceback out of the Qt
+    slot), with nothing output or recorded."""
+
+    def elsewhere(config: RigConfig, *args: Any, **kwargs: Any) -> PointPlan:
+        amplifier = dataclasses.replace(config.amplifier, gain_v_per_v=10.0)
+        return plan_point(dataclasses.replace(config, amplifier=amplifier), *args, **kwargs)
+
+    monkeypatch.setattr(labrig.gui.drive_check, "plan_point", elsewhere)
+    rig = window.session.rig
+    assert rig is not None
+    assert not window.start_run()
+    last = window.sequence_panel.log_view.toPlainText().splitlines()[-1]
+    assert "not started: " in last and "made for another point, rig config" in last
+    assert window.worker is None and not window.running
+    assert rig.bench.ao.generated == 0  # type: ignore[union-attr]
+    assert not list(window.output_dir.glob("*.h5"))
