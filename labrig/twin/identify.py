@@ -46,7 +46,14 @@ if TYPE_CHECKING:
     from sim_backend.bench import SimBench
     from sim_backend.physics import FrictionParams
 
-MODEL_CYCLES = 2  # every cycle starts from rest after the pause: two show it repeats
+# The first cycle starts from rest, the next ones from where the last left the rotor: a
+# power drive rests at each cycle's end (the first is as the rest), a sawtooth does not (its
+# first is 6-48 % over the next ones). So both sides drop the first cycle: the measured mean
+# is over cycles 1.. of the run, the model's over cycles 1..MODEL_CYCLES-1 of its own, and
+# a drive whose modelled cycles 1 and 2 differ by over REPEAT_TOLERANCE (no repeating cycle
+# yet) is refused rather than fitted to a mean the model does not reach.
+MODEL_CYCLES = 3
+REPEAT_TOLERANCE = 2e-3
 # A measured mean step is known no better than this share of it in the model: the staircase
 # (a stair is ~0.1-0.5 % of the step) and the sample grid's one-sample timing.
 MODEL_FLOOR = 1e-3
@@ -59,6 +66,10 @@ DIFF_STEP = 2e-2
 # the trust region (scipy ends on `xtol`), a restart gives it back its full size.
 START_SCALES = {"static_torque_n_m": (0.9, 1.0, 1.1), "inertia_kg_m2": (0.85, 1.0, 1.15)}
 RESTART_GAIN, MAX_RESTARTS = 0.01, 6
+# The best of the starts is then polished with finer steps: a step spanning stairs can stop
+# on a ridge a finer one sees past (identify-28 with the first cycles left out: chi2 48 at
+# M_k -2.4 % after the starts, 1.6 at -0.1 % after a 5e-3 polish).
+POLISH_DIFF_STEPS = (5e-3, 1e-3)
 # which parameter of `FrictionParams` each identified combination sets
 IDENTIFIED_AS = {
     "static_friction": "static_torque_n_m",
@@ -79,7 +90,7 @@ class RunData:
     drive: Waveform
     spa_v: np.ndarray  # the chain's volts at the SPA over MODEL_CYCLES periods
     rate_hz: float
-    step_rad: float  # the measured mean step along the drive direction
+    step_rad: float  # the measured mean step along the drive direction, the first cycle left out
     sigma_rad: float  # its standard error, floored at MODEL_FLOOR of it
 
 
@@ -156,14 +167,18 @@ def read_runs(path: Path, numbers: Sequence[int] | None = None) -> tuple[list[Ru
         bench = sim_bench(dataclasses.replace(config, faults=type(config.faults)()), base)
         data = []
         for run in chosen:
-            steps = run.steps
-            if steps is None or steps.count == 0:
+            if _after_the_first(run).size == 0:
                 if numbers:
-                    raise ConfigError(f"{path}: run {run.number} has no measured cycle to fit")
+                    raise ConfigError(
+                        f"{path}: run {run.number} has no measured cycle after the first to fit"
+                    )
                 continue
             data.append(_run_data(run, config, base, bench))
+            _require_repeating(data[-1], base, path)
         if not data:
-            raise ConfigError(f"{path}: none of its {len(chosen)} runs has a measured cycle")
+            raise ConfigError(
+                f"{path}: none of its {len(chosen)} runs has a measured cycle after the first"
+            )
     return data, config
 
 
@@ -182,19 +197,37 @@ def rig_physics(config: RigConfig) -> FrictionParams:
     return params.with_values(radius_m=motor.contact_radius_m, stroke_m=stroke_m, load_arm_m=None)
 
 
+def _after_the_first(run: Run) -> np.ndarray:
+    """The measured steps of ``run`` but its first cycle's (from rest), the unmeasured left out."""
+    steps = run.steps
+    measured = [c.step_rad for c in steps.cycles if c.index >= 1] if steps is not None else []
+    values = np.array(measured, dtype=float)
+    return values[np.isfinite(values)]
+
+
+def _require_repeating(run: RunData, base: FrictionParams, path: Path) -> None:
+    """`ConfigError` if the model of ``run`` at the rig's values has no repeating cycle by its
+    second (a drive without a rest whose rotor keeps speeding up or slowing down)."""
+    ends = _model_ends(_params(base, {}, run.preload_n, run.load_kg), run)
+    second, third = ends[1] - ends[0], ends[2] - ends[1]
+    if abs(third - second) > REPEAT_TOLERANCE * abs(second):
+        raise ConfigError(
+            f"{path}: run {run.number}: its drive's cycles still change after the first "
+            f"({(third / second - 1) * 100:+.2g} % from the second to the third), so its mean "
+            "step depends on how many were run; identify fits drives whose cycles repeat"
+        )
+
+
 def _run_data(run: Run, config: RigConfig, base: FrictionParams, bench: SimBench) -> RunData:
     from labrig.sequence import DriveSpec, drive_keys
 
-    steps = run.steps
-    assert steps is not None
     names = {p.name for p in drive_keys()}
     drive = DriveSpec(**{k: v for k, v in run.parameters.items() if k in names}).build()
     rate_hz = run.drive.rate_hz if run.drive is not None else config.daq.rate_hz
     daq_v = bench.ao.quantise(drive.samples(rate_hz, MODEL_CYCLES) / config.amplifier.gain_v_per_v)
     bench.restore({"level_v": float(daq_v[0])}, config.sim.seed)  # at rest at the drive's start
     spa_v = bench.amp.output(daq_v)
-    measured = np.array([c.step_rad for c in steps.cycles], dtype=float)
-    measured = measured[np.isfinite(measured)]
+    measured = _after_the_first(run)
     mean = float(measured.mean())
     spread = float(measured.std(ddof=1) / math.sqrt(measured.size)) if measured.size > 1 else 0.0
     return RunData(
@@ -244,7 +277,14 @@ def _params(
 
 
 def model_step_rad(params: FrictionParams, run: RunData) -> float:
-    """The mean step of ``run``'s drive on the bench chain with ``params``."""
+    """The mean step of ``run``'s drive on the bench chain with ``params``, the first cycle
+    (from rest) left out as in the measured mean."""
+    ends = _model_ends(params, run)
+    return float(ends[-1] - ends[0]) / (ends.size - 1)
+
+
+def _model_ends(params: FrictionParams, run: RunData) -> np.ndarray:
+    """The angle at each modelled cycle's end [rad] along the drive direction, from 0 rad."""
     from sim_backend.physics import Rotor, RotorState
     from sim_backend.physics.spa import SpaResponse
 
@@ -256,7 +296,7 @@ def model_step_rad(params: FrictionParams, run: RunData) -> float:
     period = run.drive.period_samples(run.rate_hz)
     ends = angle[period - 1 :: period]
     sign = 1.0 if run.drive.direction == "forward" else -1.0
-    return sign * float(ends[-1]) / ends.size
+    return sign * ends
 
 
 def predict(base: FrictionParams, values: dict[str, float], data: Sequence[RunData]) -> np.ndarray:
@@ -322,22 +362,42 @@ def _least_squares(
     names: Sequence[str], base: FrictionParams, data: Sequence[RunData]
 ) -> tuple[Any, int]:
     """The best of least_squares from every start (`START_SCALES`), each restarted while it
-    gains: scipy's result of the best (its Jacobian at its optimum), and the evaluations."""
-    from scipy.optimize import least_squares
-
+    gains, then polished (`POLISH_DIFF_STEPS`): scipy's result of the best (its Jacobian at
+    its optimum), and the evaluations."""
     best, evaluations = None, 0
     for scales in itertools.product(*(START_SCALES.get(n, (1.0,)) for n in names)):
         x = np.log([getattr(base, n) * k for n, k in zip(names, scales, strict=True)])
-        result = None
-        for _ in range(MAX_RESTARTS):
-            again = least_squares(
-                residuals, x, args=(names, base, data), diff_step=DIFF_STEP, xtol=1e-4
-            )
-            evaluations += again.nfev
-            if result is not None and again.cost > result.cost * (1 - RESTART_GAIN):
-                break
-            result, x = again, again.x
-        assert result is not None
+        result, used = _descend(x, names, base, data, DIFF_STEP)
+        evaluations += used
         if best is None or result.cost < best.cost:
             best = result
+    assert best is not None
+    for diff_step in POLISH_DIFF_STEPS:
+        result, used = _descend(best.x, names, base, data, diff_step)
+        evaluations += used
+        if result.cost < best.cost:
+            best = result
     return best, evaluations
+
+
+def _descend(
+    x: np.ndarray,
+    names: Sequence[str],
+    base: FrictionParams,
+    data: Sequence[RunData],
+    diff_step: float,
+) -> tuple[Any, int]:
+    """least_squares from ``x``, begun again while that gains: the result, the evaluations."""
+    from scipy.optimize import least_squares
+
+    result, evaluations = None, 0
+    for _ in range(MAX_RESTARTS):
+        again = least_squares(
+            residuals, x, args=(names, base, data), diff_step=diff_step, xtol=1e-4
+        )
+        evaluations += again.nfev
+        if result is not None and again.cost > result.cost * (1 - RESTART_GAIN):
+            break
+        result, x = again, again.x
+    assert result is not None
+    return result, evaluations

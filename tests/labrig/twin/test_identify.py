@@ -116,6 +116,62 @@ def test_predicts_the_steps_of_drives_it_was_not_fitted_on(
     np.testing.assert_allclose(predicted, measured, rtol=0.03)
 
 
+SAWTOOTH = """
+rig = "{rig}"
+[drive]
+waveform = "sawtooth"
+amplitude_v = 100.0
+frequency_hz = 500.0
+rise_fraction = 0.99
+[run]
+cycles = 20
+[sweep]
+mode = "grid"
+load_kg = [1.5e-3]
+frequency_hz = [500.0, 1000.0]
+"""
+
+
+def test_a_sawtooths_first_cycle_is_left_out_on_both_sides(
+    recorded: dict[str, Path], tmp_path: Path
+) -> None:
+    """A sawtooth has no rest: its first cycle, from rest, is ~27 % over the next ones at
+    1.5 g, which repeat. The model at the hidden truth gives the measured mean step of cycles
+    1..19 within 3 of its sigmas (2-3 %; the model's two cycles from rest met against all 20
+    measured were 11 % over at 500 Hz, 3.8 sigmas)."""
+    sequence = tmp_path / "saw.toml"
+    sequence.write_text(SAWTOOTH.format(rig=recorded["fit"].parent / "hidden.toml"), "utf-8")
+    data, config = ident.read_runs(_record(recorded["fit"].parent, sequence, "saw"))
+    assert [r.drive.frequency_hz for r in data] == [500.0, 1000.0]  # type: ignore[attr-defined]
+    base = ident.rig_physics(config)
+    truth = {n: getattr(TRUE, n) for n in ident.NAMES}
+    measured = np.array([r.step_rad for r in data])
+    sigma = np.array([r.sigma_rad for r in data])
+    assert np.all(sigma < 0.03 * measured)  # the sensor's noise on a 0.1 mrad step
+    assert np.all(abs(ident.predict(base, truth, data) - measured) < 3 * sigma)
+
+
+def test_a_drive_whose_cycles_do_not_repeat_is_refused(
+    recorded: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A 20 kHz sawtooth at 0 g: the rotor never stops, each cycle's step still changes after
+    the first, so a mean step depends on how many cycles were run: refused, not fitted."""
+    text = SAWTOOTH.format(rig=recorded["fit"].parent / "hidden.toml")
+    text = text.replace("rise_fraction = 0.99", "rise_fraction = 0.5").replace(
+        "cycles = 20", "cycles = 4"
+    )
+    text = text.replace("load_kg = [1.5e-3]", "load_kg = [0.0]").replace(
+        "[500.0, 1000.0]", "[20e3]"
+    )
+    sequence = tmp_path / "fast.toml"
+    sequence.write_text(text, "utf-8")
+    out = _record(recorded["fit"].parent, sequence, "fast")
+    capsys.readouterr()
+    assert main(["identify", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "cycles still change after the first" in err and err.count("\n") == 1
+
+
 def test_the_preset_it_writes_is_the_identified_physics(
     identified: ident.Identification,
     recorded: dict[str, Path],
