@@ -24,11 +24,13 @@ from sim_backend.physics import PRESETS
 
 ROOT = Path(__file__).resolve().parents[3]
 SEQUENCES = ROOT / "configs" / "sequences"
+# each 7.5-10 % from the paper preset the fit starts from (over 3x the 2 % it is held to) and
+# between identify's start scales (`START_SCALES`), so a fit that left one where it began fails
 HIDDEN = {
-    "static_friction": 0.19,
-    "kinetic_friction": 0.155,
+    "static_friction": 0.185,
+    "kinetic_friction": 0.165,
     "inertia_kg_m2": 1.9e-9,
-    "stroke_m": 2.3e-7,
+    "stroke_m": 2.1e-7,
 }
 TRUE = PRESETS["paper"].with_values(**HIDDEN)
 FIT_SEQUENCE = """
@@ -99,9 +101,10 @@ def test_recovers_the_friction_torques_inertia_and_stroke(
     for name, value in true.items():
         assert found[name].value == pytest.approx(value, rel=0.02), name
         assert 0 < found[name].relative < 0.02, name  # the data carry every one of them
-    # the fit starts from the preset, 5-14 % away: it moved every parameter there
-    assert identified.params.static_friction == pytest.approx(0.19, rel=0.02)
-    assert identified.params.kinetic_friction == pytest.approx(0.155, rel=0.02)
+        start = getattr(identified.base, name)  # the preset's: the fit moved it the way there
+        assert abs(found[name].value - start) > 0.05 * start, name
+    assert identified.params.static_friction == pytest.approx(0.185, rel=0.02)
+    assert identified.params.kinetic_friction == pytest.approx(0.165, rel=0.02)
     cov = identified.covariance
     assert np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
 
