@@ -5,7 +5,8 @@ quantisation, amplifier slew and bandwidth, SPA resonance, capaNCDT noise and qu
 the rig's [sim.physics] holds the truth, which identify must not read (it fits as on a real
 bench, from the preset and the steps). Numbers checked are those a physicist would: the static
 and kinetic friction torques M_s = N·F·f_s·R, M_k = N·F·f_d·R, the rotor inertia and the
-stroke within 2 %, the steps of drives not fitted on within 3 %, and at 0 g only the ratios.
+stroke within 2 %, the steps of drives not fitted on within 3 %, and at 0 g only the ratios
+(M_k/I within 2 %, M_s/I within 5 %: only the two runs with n >= 20 slip in the rise there).
 """
 
 from __future__ import annotations
