@@ -43,6 +43,18 @@ class PositionerSource(Protocol):
     ) -> Callable[[PointPlan], DriveSource]: ...
 
 
+def _angle_rad(text: str) -> float:
+    """A finite angle, refused when the arguments are read: before the rig is loaded or a
+    word about it is said, so that bad input is one line."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not an angle in rad")
+    return value
+
+
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "move",
@@ -56,8 +68,8 @@ def register(sub: Any) -> None:
         "as `labrig run`'s, and 1 when the rotor parked outside the tolerance.",
     )
     to = p.add_mutually_exclusive_group(required=True)
-    to.add_argument("--to", type=float, metavar="ANGLE_RAD", help="the target angle, rad")
-    to.add_argument("--by", type=float, metavar="DELTA_RAD", help="move by this much, rad")
+    to.add_argument("--to", type=_angle_rad, metavar="ANGLE_RAD", help="the target angle, rad")
+    to.add_argument("--by", type=_angle_rad, metavar="DELTA_RAD", help="move by this much, rad")
     # the defaults are labrig.positioning.move's, read when the move runs (--help imports
     # nothing heavy)
     p.add_argument(

@@ -31,6 +31,8 @@ OPTIONS = {
     "simulate": ["--n", "--load-g", "--json", "--preset", "--cycles"],
     "config": ["check", "missing.toml"],
     "run": ["missing.toml", "--rig", "--out", "--seed", "--append", "--json"],
+    "identify": [RECORDING, "--runs", "--out", "--json"],
+    "study": ["missing.toml", "--workers", "--scheduler", "--out", "--plot"],
 }
 
 
@@ -63,6 +65,15 @@ def test_odd_arguments_are_refused_in_one_line(
         ["run", "missing.toml"],
         ["run", "--seed", "x", "missing.toml"],
         ["config", "check"],
+        ["identify", RECORDING, "--runs", "nan"],
+        ["study", "missing.toml"],
+        ["tune", "--load-g", "nan"],
+        ["tune", "--load-g", "-1"],
+        ["tune", "--load-g", "1", "--objective", "speed"],
+        ["move", "--to", "nan"],
+        ["move", "--to", "1e999"],
+        ["move"],
+        ["where", "--rig", "missing.toml"],
         ["inspect"],
         ["--frobnicate"],
     ],

@@ -205,6 +205,9 @@ def test_soft_limits_beyond_what_the_sensor_sees_are_refused(
     assert stand_in == []
 
 
+HELP = " (see labrig move --help)"
+
+
 @pytest.mark.parametrize("by", ["nan", "1", "-0.7"])
 def test_a_relative_move_beyond_the_soft_limits_is_refused_before_any_output(
     tmp_path: Path, stand_in: list[StepsThenPark], capsys: pytest.CaptureFixture[str], by: str
@@ -214,9 +217,16 @@ def test_a_relative_move_beyond_the_soft_limits_is_refused_before_any_output(
     once the amplifier was enabled and the rotor located)."""
     out = tmp_path / "m.h5"
     argv = ["move", "--by", by, "--rig", str(rig_file(tmp_path)), "--out", str(out)]
-    assert main(argv) == 2
-    err = capsys.readouterr().err.splitlines()
-    assert err[-1].startswith(f"labrig: error: move: --by {float(by):.9g} rad is not a move")
+    if by == "nan":  # no angle at all: refused as the arguments are read, in one line
+        with pytest.raises(SystemExit) as refused:
+            main(argv)
+        assert refused.value.code == 2
+        err = capsys.readouterr().err.splitlines()
+        assert err == [f"labrig move: error: argument --by: {by!r} is not an angle in rad{HELP}"]
+    else:
+        assert main(argv) == 2
+        err = capsys.readouterr().err.splitlines()
+        assert err[-1].startswith(f"labrig: error: move: --by {float(by):.9g} rad is not a move")
     assert stand_in == [] and not out.exists()
 
 
