@@ -50,6 +50,9 @@ FLUSH_INTERVAL_S = 0.5
 # Per appended dataset: room for its largest chunk (layout.chunk_samples: <= 512 KiB).
 CHUNK_CACHE_BYTES = 2**20
 
+# The metadata cache of a file being recorded: see _bound_metadata_cache.
+METADATA_CACHE_BYTES = 256 * 2**10
+
 CLOSED_EARLY = "the recording was closed before the run finished"
 
 
@@ -541,7 +544,22 @@ def _open_swmr(path: Path) -> h5py.File:
         )
     except (OSError, RuntimeError) as exc:
         raise LabrigError(f"{path}: cannot open the file for writing ({one_line(exc)})") from None
+    _bound_metadata_cache(fid)
     return h5py.File(fid)
+
+
+def _bound_metadata_cache(fid: h5py.h5f.FileID) -> None:
+    """A fixed, small metadata cache. HDF5's default one grows with the chunk index of
+    the datasets being appended (~80 chunks per second at the default rig's rates): in
+    bench/soak.py its size rose linearly (0.1 MiB at 1 virtual minute, 0.76 at 10) with
+    the heap's memory in use; appending 10,000 flushes to four compressed datasets, the
+    process's malloc'ed memory grew +0.15 MiB per 2,000 flushes after the default cache
+    stopped growing, and +0.02 with this bound. Appends touch only each index's end."""
+    config = fid.get_mdc_config()
+    config.set_initial_size = True
+    config.initial_size = config.max_size = METADATA_CACHE_BYTES
+    config.min_size = METADATA_CACHE_BYTES // 2
+    fid.set_mdc_config(config)
 
 
 def _open_appending(group: h5py.Group, name: str) -> h5py.Dataset:

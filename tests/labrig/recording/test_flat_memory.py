@@ -20,7 +20,7 @@ from drivers.types import SampleBlock
 from labrig.config import load_rig
 from labrig.engine import Engine, PointPlan, RunListener
 from labrig.recording import Recorder, RunWriter, heap
-from labrig.recording.writer import FLUSH_INTERVAL_S
+from labrig.recording.writer import FLUSH_INTERVAL_S, METADATA_CACHE_BYTES
 from labrig.rig import build_rig
 from labrig.run_record import RecordingListener
 from labrig.sequence import load_sequence
@@ -205,3 +205,20 @@ def test_a_recorder_keeps_large_blocks_off_the_c_heap(tmp_path: Path) -> None:
     assert _mapped_after_a_large_free("plain") == (0, 16)  # glibc's dynamic threshold
     assert _mapped_after_a_large_free("recorder", str(tmp_path / "r.h5")) == (16, 0)
     assert heap.large_blocks_from_the_os()  # and in this process (once set, it stays)
+
+
+def test_a_recorded_file_has_a_bounded_metadata_cache(tmp_path: Path) -> None:
+    """HDF5's default metadata cache grew with the chunk index of the appended datasets
+    (bench/soak.py: linearly, 0.1 MiB at 1 virtual minute, 0.76 MiB at 10); the recorder
+    opens its file with a fixed one, and it stays within it while the run appends."""
+    with Recorder(tmp_path / "r.h5", example.session(), provenance=PROVENANCE) as recorder:
+        run = recorder.start_run(example.start())
+        n = int(example.DRIVE_RATE_HZ * example.BLOCK_S)
+        for k in range(20):
+            run.write_drive(example.drive_v(k * n, (k + 1) * n))
+        run.flush()
+        file_id = run._group.file.id
+        config = file_id.get_mdc_config()
+        assert config.max_size == METADATA_CACHE_BYTES
+        assert file_id.get_mdc_size()[0] <= METADATA_CACHE_BYTES
+        run.finish("complete")
