@@ -202,7 +202,9 @@ def test_a_recorder_keeps_large_blocks_off_the_c_heap(tmp_path: Path) -> None:
     the heap, whose arenas grew in bench/soak.py with the memory in use flat. A recorder
     fixes the threshold: large blocks stay mmaps of their own after a larger one was freed,
     so freeing one gives it back, and the heap holds only small ones."""
-    assert _mapped_after_a_large_free("plain") == (0, 16)  # glibc's dynamic threshold
+    mapped, heap_mib = _mapped_after_a_large_free("plain")  # glibc's dynamic threshold
+    # on the heap; it grows by the blocks less what free room start-up left at its top
+    assert mapped == 0 and heap_mib >= 14
     assert _mapped_after_a_large_free("recorder", str(tmp_path / "r.h5")) == (16, 0)
     assert heap.large_blocks_from_the_os()  # and in this process (once set, it stays)
 
