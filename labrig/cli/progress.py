@@ -5,21 +5,21 @@ from __future__ import annotations
 import time
 from typing import TextIO
 
+from labrig.cli.console_output import ConsoleOutput, bar
 from labrig.engine import PointPlan, PointResult, RunListener
 from labrig.rig import Rig
 from labrig.run_state import Notice, RunEvent, end_text
 from labrig.sequence import Point
 
 
-class Progress(RunListener):
+class Progress(ConsoleOutput, RunListener):
     """A bar with ETA on a terminal; one plain line per run otherwise. A console that went
     away (a closed terminal, a dropped SSH session) stops the output, never the run."""
 
     def __init__(self, stream: TextIO) -> None:
-        self.stream: TextIO | None = stream
+        super().__init__(stream)
         self.total, self.done = 0, 0
         self.started = time.monotonic()
-        self.tty = stream.isatty()
 
     def point_started(
         self, plan: PointPlan, number: int, total: int, rig: Rig, confirmed: dict[str, float]
@@ -37,10 +37,11 @@ class Progress(RunListener):
             f"{s.mean_step_rad * 1e6:.1f} µrad, {end_text(result.status, result.reason)}"
         )
         if self.tty:
-            filled = round(30 * self.done / max(self.total, 1))
-            bar = "#" * filled + "-" * (30 - filled)
             end = "\n" if self.done == self.total else ""
-            self._write(f"\r[{bar}] {self.done}/{self.total} ETA {eta:4.0f} s  {text[:60]:60}{end}")
+            done = f"{self.done}/{self.total}"
+            self._write(
+                f"\r{bar(self.done, self.total)} {done} ETA {eta:4.0f} s  {text[:60]:60}{end}"
+            )
         else:
             self._write(f"{text} (ETA {eta:.0f} s)\n")
 
@@ -50,15 +51,6 @@ class Progress(RunListener):
         if isinstance(event, Notice):
             warning = "labrig: warning: " if event.warning else ""
             self._write(("\n" if self.tty else "") + warning + event.text + "\n")
-
-    def _write(self, text: str) -> None:
-        if self.stream is None:
-            return
-        try:
-            self.stream.write(text)
-            self.stream.flush()
-        except OSError:  # EIO, EPIPE: the console is gone
-            self.stream = None
 
 
 def describe(result: PointResult) -> str:

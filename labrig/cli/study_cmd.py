@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
+from labrig.cli.console_output import ConsoleOutput, bar
+
 if TYPE_CHECKING:
     from labrig.twin.study import StudyProgress
 
@@ -135,13 +137,12 @@ def _check_plot(study: Any, plot: list[str]) -> None:
         )
 
 
-class Bar:
+class Bar(ConsoleOutput):
     """`labrig run`'s progress conventions (labrig.cli.progress): a bar with ETA on a terminal,
     a plain line now and then otherwise; a console gone stops the output, never the study."""
 
     def __init__(self, stream: TextIO) -> None:
-        self.stream: TextIO | None = stream
-        self.tty = stream.isatty()
+        super().__init__(stream)
         self.last_line_s = -LINE_EVERY_S
 
     def update(self, p: StudyProgress) -> None:
@@ -150,8 +151,7 @@ class Bar:
         eta = f"ETA {left / rate:5.0f} s" if rate > 0 else "ETA     ? s"
         text = f"{p.done}/{p.total} points, {rate:.0f} points/s, {eta}"
         if self.tty:
-            filled = round(30 * p.done / max(p.total, 1))
-            self._write(f"\r[{'#' * filled}{'-' * (30 - filled)}] {text}  ")
+            self._write(f"\r{bar(p.done, p.total)} {text}  ")
         elif p.elapsed_s - self.last_line_s >= LINE_EVERY_S or left == 0:
             self.last_line_s = p.elapsed_s
             self._write(f"study: {text}\n")
@@ -162,12 +162,3 @@ class Bar:
     def finish(self) -> None:
         if self.tty:
             self._write("\n")
-
-    def _write(self, text: str) -> None:
-        if self.stream is None:
-            return
-        try:
-            self.stream.write(text)
-            self.stream.flush()
-        except OSError:  # EIO, EPIPE: the console is gone
-            self.stream = None
