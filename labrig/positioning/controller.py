@@ -183,6 +183,7 @@ class Positioner:
         return self._hold(max(1, min(room, stream.write_ahead)))
 
     def measured(self, block: SampleBlock, stream: StreamTime) -> None:
+        self._check_in_range(block)
         valid = (block.status == SampleStatus.VALID) & np.isfinite(block.displacement_m)
         if not np.any(valid):
             return
@@ -608,6 +609,19 @@ class Positioner:
             raise LimitError(
                 f"move: not parked within tolerance after the timeout of "
                 f"{self.spec.timeout_s:g} s (phase {self.phase.value})"
+            )
+
+    def _check_in_range(self, block: SampleBlock) -> None:
+        # the sensor clips a reading past its range and flags it: such a sample never reaches
+        # _check_limits, and the default soft limits are that range, so a rotor out of range
+        # would be driven unseen until the timeout; any such sample fails the move at once
+        out = (block.status & SampleStatus.OUT_OF_RANGE) != 0
+        if np.any(out):
+            spec = self.spec
+            raise LimitError(
+                f"move: the rotor left the sensor's range at t = "
+                f"{float(block.time_s[out][0]):.4f} s (soft limits "
+                f"[{spec.soft_limit_min_rad:.9g}, {spec.soft_limit_max_rad:.9g}] rad): stopped"
             )
 
     def _check_limits(self, theta: np.ndarray) -> None:

@@ -359,3 +359,34 @@ def test_a_memory_that_does_not_read_is_refused_before_any_output(
     err = capsys.readouterr().err.splitlines()
     assert "not what a positioner learned" in err[-1] and "delete it" in err[-1]
     assert stand_in == [] and not out.exists()
+
+
+def test_a_rotor_that_leaves_the_sensors_range_fails_the_move_at_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The real controller, the sensor reporting out of range from 0.1 s (mid-coarse) for
+    20 ms, as the sim sensor does for a rotor past its range (it clips and flags the reading:
+    such a sample is never valid, so the soft limits, the range itself by default, could not
+    see it and the rotor was driven blind until the 30 s timeout). The move fails in one
+    line within a 10 ms block of the first such sample, at the safe state, and the file
+    records why."""
+    rig = rig_file(tmp_path)
+    with rig.open("a", encoding="utf-8") as f:
+        f.write("[faults]\nsensor_out_of_range_at_s = 0.1\nsensor_out_of_range_s = 0.02\n")
+    out = tmp_path / "m.h5"
+    code = main(["move", "--to", "4e-3", "--rig", str(rig), "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    assert code == 1, captured.err
+    err = captured.err.splitlines()
+    assert err[-1] == "outputs at 0 V, amplifier disabled"
+    (said,) = [line for line in err if "left the sensor's range" in line]
+    assert "soft limits [-0.333333333, 0.333333333] rad" in said
+    shown = json.loads(captured.out)
+    assert (shown["end_state"], shown["ended_by"]) == ("failed", "error")
+    assert shown["safe_state"]["at_zero"] and shown["safe_state"]["amplifier"] == "disabled"
+    with labrig.recording.open(out) as recording:
+        run = recording.run(1)
+        assert (run.kind, run.status) == ("move", "failed")
+        assert "left the sensor's range at t = 0.1000 s" in run.end_reason
+        stream = run.streams["displacement"]
+        assert stream.time_s[-1] < 0.1 + 0.02  # stopped within a block or two of it
