@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +46,7 @@ from labrig.run_state import (
     SafeStateReached,
     SessionEnd,
 )
-from labrig.sequence import MECHANICAL
+from labrig.sequence import MECHANICAL, Value
 from labrig.sequence import Sequence as SequenceFile
 
 STREAM = "displacement"  # the rotor sensor's stream in each run group
@@ -63,10 +63,14 @@ class RecordingListener(RunListener):
         operator: str = "",
         queue_bytes: int = QUEUE_BYTES,
         move: MoveSetup | None = None,
+        drive_parameters: Callable[[PointPlan], Mapping[str, Value]] | None = None,
     ) -> None:
-        """``move``: the session's runs are closed-loop moves (kind "move", `record_move`)."""
+        """``move``: the session's runs are closed-loop moves (kind "move", `record_move`).
+        ``drive_parameters``: those of the drive a run's source sends, when it is not the
+        plan's (a move's positioner chooses n for the load): the file describes what went out."""
         self.path, self.sequence = path, sequence
         self._append, self._operator, self._move = append, operator, move
+        self._drive_parameters = drive_parameters
         self.thread = WriterThread(max_bytes=queue_bytes)
         self.recorder: Recorder | None = None
         self._writer: RunWriter | None = None  # used on the writer thread only
@@ -204,7 +208,11 @@ class RecordingListener(RunListener):
     def _setup(self, plan: PointPlan, rig: Rig) -> RunSetup:
         cfg = rig.config
         parameters: dict[str, float | str | int] = {
-            **plan.point.drive.parameters(),
+            **(
+                plan.point.drive.parameters()
+                if self._drive_parameters is None
+                else self._drive_parameters(plan)
+            ),
             "cycles": self.sequence.run.cycles,
             **plan.point.swept,
         }

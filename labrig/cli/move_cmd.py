@@ -251,8 +251,10 @@ class Move:
     ) -> tuple[Engine, str]:
         """One engine session from ``source``, recorded in ``out`` with ``record()``'s
         values in its positioner; the engine and the run's place in the file. ``energise``
-        False: the amplifier stays disabled (a read at 0 V)."""
+        False: the amplifier stays disabled (a read at 0 V), and the drive recorded is the
+        plan's; True: the drive recorded is the one the positioner sends (its n)."""
         from labrig.engine import Engine
+        from labrig.positioning.on_rig import drive_parameters
         from labrig.recording.layout import run_name
         from labrig.run_record import RecordingListener
         from labrig.where import command_sequence
@@ -263,7 +265,12 @@ class Move:
         )
         append = self.append or self.out.exists()  # the rest follows the move in its file
         recording = RecordingListener(
-            self.out, sequence, append=append, operator=self.operator, move=setup
+            self.out,
+            sequence,
+            append=append,
+            operator=self.operator,
+            move=setup,
+            drive_parameters=drive_parameters if energise else None,
         )
         engine.listeners = [_move_record(recording, record), recording, *self.listeners]
         try:

@@ -15,6 +15,8 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
+import numpy as np
+
 from labrig.config import RigConfig
 from labrig.plan import PointPlan
 from labrig.positioning import memory
@@ -23,7 +25,7 @@ from labrig.positioning.drive import PositionerDrive, predict, suited_n
 from labrig.positioning.learning import Knowledge
 from labrig.positioning.move import MoveSpec
 from labrig.rig import Rig
-from labrig.waveforms import PowerDrive
+from labrig.waveforms import PowerDrive, Waveform
 from labrig.where import AngleReference
 
 SPA_DELAY_S = 1.5e-6  # the SPA's motion behind the DAQ's samples (amplifier and resonance)
@@ -43,11 +45,7 @@ def positioner_source(
     reference = AngleReference.of(config)
 
     def make(plan: PointPlan) -> Positioner:
-        timing, waveform, cycle_daq_v = plan.timing, plan.drive, plan.drive_daq_v
-        n = suited_n(plan.params, waveform)
-        if isinstance(waveform, PowerDrive) and n is not None and n != waveform.n:
-            waveform = dataclasses.replace(waveform, n=n)
-            cycle_daq_v = waveform.samples(config.daq.rate_hz, 1) / config.amplifier.gain_v_per_v
+        timing, (waveform, cycle_daq_v) = plan.timing, move_cycle(plan, config)
         drive = PositionerDrive.of(
             config,
             cycle_daq_v,
@@ -77,6 +75,27 @@ def positioner_source(
         return positioner
 
     return make
+
+
+def move_cycle(plan: PointPlan, config: RigConfig) -> tuple[Waveform, np.ndarray]:
+    """The stick-slip cycle a move of ``plan`` drives (its waveform, its DAQ volts): the
+    plan's, with the base number that suits the load when the physics is known."""
+    waveform, cycle_daq_v = plan.drive, plan.drive_daq_v
+    n = suited_n(plan.params, waveform)
+    if isinstance(waveform, PowerDrive) and n is not None and n != waveform.n:
+        waveform = dataclasses.replace(waveform, n=n)
+        cycle_daq_v = waveform.samples(config.daq.rate_hz, 1) / config.amplifier.gain_v_per_v
+    return waveform, cycle_daq_v
+
+
+def drive_parameters(plan: PointPlan) -> dict[str, float | str | int]:
+    """The drive parameters of the cycle a move of ``plan`` drives (`move_cycle`), as a
+    run records them: the point's, with the n the positioner chose for the load."""
+    parameters = plan.point.drive.parameters()
+    n = suited_n(plan.params, plan.drive)
+    if isinstance(plan.drive, PowerDrive) and n is not None:
+        parameters["n"] = n
+    return parameters
 
 
 def keep_learned(positioner: Positioner) -> str | None:

@@ -390,3 +390,36 @@ def test_a_rotor_that_leaves_the_sensors_range_fails_the_move_at_once(
         assert "left the sensor's range at t = 0.1000 s" in run.end_reason
         stream = run.streams["displacement"]
         assert stream.time_s[-1] < 0.1 + 0.02  # stopped within a block or two of it
+
+
+def test_a_move_records_the_drive_the_positioner_chose_for_the_load(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """At 1.5 g the positioner drives n = 5 (the paper bench's best for that load, not the
+    sequence's 16): the run's recorded drive parameters say n = 5, and the recorded drive
+    trace holds whole cycles of that waveform and none of the n = 16 one."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    from labrig.sequence import DriveSpec
+
+    rig = rig_file(tmp_path)
+    with rig.open("a", encoding="utf-8") as f:
+        f.write("[sim.physics]\nload_kg = 1.5e-3\n")
+    out = tmp_path / "m.h5"
+    code = main(["move", "--to", "2e-3", "--rig", str(rig), "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert json.loads(captured.out)["drive_n"] == 5.0
+    with labrig.recording.open(out) as recording:
+        run = recording.run(1)
+        parameters = {k: v for k, v in run.parameters.items() if k != "cycles"}
+        assert parameters["n"] == 5.0
+        session = recording.sessions[0].record
+        assert session is not None and session.points["n"] == [5.0]  # the points table too
+        spa_v = run.drive.spa_v("ao0")
+        rate_hz = run.drive.rate_hz
+    cycle_v = DriveSpec(**parameters).build().samples(rate_hz, 1)
+    sixteen_v = DriveSpec(**{**parameters, "n": 16.0}).build().samples(rate_hz, 1)
+    windows = sliding_window_view(spa_v, cycle_v.size)
+    assert np.count_nonzero(np.abs(windows - cycle_v).max(axis=1) < 1e-9) >= 5  # its steps
+    assert np.abs(windows - sixteen_v).max(axis=1).min() > 1.0
