@@ -8,6 +8,8 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
+import threading
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
@@ -42,27 +44,62 @@ def rig_text(name: str, tmp_path: Path, safety: str = GENEROUS_SAFETY) -> str:
     return f"{text}\n[safety]\n{safety}\n"
 
 
+# How long `labrig emulate` may take to say it serves, and to end on Ctrl-C: its start
+# imports numpy, scipy and gRPC and starts three servers, which on a loaded CI machine took
+# more than the 10 s this waited for; generous, as the verdict must not be the machine's speed.
+EMULATOR_TIMEOUT_S = 60.0
+SERVING = "Ctrl-C stops"  # labrig emulate's line once every emulator listens
+
+
+def emulator_argv(rig: Path) -> list[str]:
+    return [sys.executable, "-m", "labrig", "emulate", "--rig", str(rig)]
+
+
 @contextlib.contextmanager
 def emulating(rig: Path) -> Iterator[subprocess.Popen[str]]:
-    """`labrig emulate --rig RIG` in a subprocess, serving once this is entered; Ctrl-C'd
-    (if it still runs) on leaving."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "labrig", "emulate", "--rig", str(rig)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    try:
+    """`labrig emulate --rig RIG` in a subprocess, serving once this is entered (its
+    "Ctrl-C stops." line, within EMULATOR_TIMEOUT_S); Ctrl-C'd (if it still runs) on
+    leaving, and waited for as long."""
+    with tempfile.TemporaryFile("w+") as stderr:  # a file: a chatty emulator cannot block
+        proc = subprocess.Popen(
+            emulator_argv(rig),
+            stdout=subprocess.PIPE,
+            stderr=stderr,
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        try:
+            lines = _until_serving(proc)
+            if not lines or not lines[-1].startswith(SERVING):
+                if proc.poll() is None:  # it hangs: not left running
+                    proc.kill()
+                proc.wait(timeout=EMULATOR_TIMEOUT_S)
+                stderr.seek(0)
+                raise AssertionError(
+                    f"labrig emulate not serving after {EMULATOR_TIMEOUT_S:g} s "
+                    f"(exit {proc.returncode}): {lines}, {stderr.read()}"
+                )
+            yield proc
+        finally:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                proc.wait(timeout=EMULATOR_TIMEOUT_S)
+
+
+def _until_serving(proc: subprocess.Popen[str]) -> list[str]:
+    """The emulator's stdout lines up to its SERVING line, its exit, or EMULATOR_TIMEOUT_S
+    (read on a thread: a pipe's readline has no timeout)."""
+    lines: list[str] = []
+    done = threading.Event()
+
+    def read() -> None:
         assert proc.stdout is not None
-        lines = [proc.stdout.readline()]
-        while lines[-1] and not lines[-1].startswith("Ctrl-C stops"):
-            lines.append(proc.stdout.readline())
-        if not lines[-1]:  # it ended before serving: say why
-            proc.wait(timeout=10)
-            raise AssertionError((lines, proc.stderr.read() if proc.stderr else ""))
-        yield proc
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            proc.wait(timeout=10)
+        for line in proc.stdout:
+            lines.append(line)
+            if line.startswith(SERVING):
+                break
+        done.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    done.wait(EMULATOR_TIMEOUT_S)
+    return list(lines)
