@@ -54,12 +54,15 @@ def run_tune(args: argparse.Namespace) -> int:
     from drivers.errors import ConfigError
     from labrig.config import load_rig
     from labrig.examples import resolve as resolve_example
+    from labrig.twin.study_spec import MAX_CYCLES
     from labrig.twin.tune import tune
 
     if not (math.isfinite(args.load_g) and args.load_g >= 0):
         raise ConfigError(f"--load-g {args.load_g:g}: expected a load of 0 g or more")
-    if args.cycles < 2:
-        raise ConfigError(f"--cycles {args.cycles}: at least 2 (the first is not counted)")
+    if not 2 <= args.cycles <= MAX_CYCLES:  # past the cap, a search that never ends
+        raise ConfigError(
+            f"--cycles {args.cycles}: expected 2..{MAX_CYCLES:,} (the first is not counted)"
+        )
     # resolved once: the search and --confirm's runs use the same rig file (a bare name is
     # the bundled rig, which a sequence's `rig =` would look for in the working folder)
     rig = None if args.rig is None else resolve_example(args.rig, "rig")

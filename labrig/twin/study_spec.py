@@ -40,6 +40,9 @@ DEFAULT_BATCH = 200  # ~0.2-1 s of a worker's time at 20 cycles and 1 MS/s
 # the simulation's sample rate: 10x the PCI-6733's 1 MS/s AO (a twin may model a faster DAQ);
 # 0 or a typo (1e12) would make every point "drive refused" or take forever
 MAX_RATE_HZ = 10e6
+# cycles per point (a study's and labrig tune's per candidate): 100 000 is 200 s of drive at
+# 500 Hz per point, past which a typo (1e9) is a command that never ends
+MAX_CYCLES = 100_000
 
 
 @dataclass(frozen=True)
@@ -98,7 +101,7 @@ def load_study(path: Path) -> Study:
         preset=str(study.get("preset", "paper")),
         waveform=str(waveform),
         fixed=tuple((k, _number(where, f"fixed.{k}", v)) for k, v in fixed.items()),
-        cycles=_integer(where, "study.cycles", study.get("cycles", 20), 2, 100_000),
+        cycles=_integer(where, "study.cycles", study.get("cycles", 20), 2, MAX_CYCLES),
         rate_hz=_rate(where, study.get("rate_hz", 1e6)),
     )
     setting.check(where)

@@ -126,6 +126,9 @@ def test_confirm_runs_on_the_bundled_rig_tune_searched_when_the_rig_is_named(
         (["--load-g", "5"], "can hold"),
         (["--load-g", "1", "--amplitude-v", "500", "--waveform", "power"], "preflight"),
         (["--load-g", "1", "--n", "8", "--waveform", "sawtooth"], "power drive"),
+        (["--load-g", "1", "--cycles", "1"], "--cycles 1: expected 2..100,000"),
+        # the study's cap (study.cycles): past it each candidate is a simulation without end
+        (["--load-g", "1", "--cycles", "1000000000"], "expected 2..100,000"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(
