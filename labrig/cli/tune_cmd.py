@@ -117,8 +117,9 @@ def confirm(t: Tuned, args: argparse.Namespace, rig: Path | None) -> str:
     """The winner and the runner-up run on the rig as `labrig run` runs them (its preflight,
     recording and safe state), and their measured steady steps against the predicted."""
     from drivers.errors import LabrigError
-    from labrig.cli.main import main
+    from labrig.cli.main import EXIT_INTERRUPTED, main
     from labrig.recording import open as open_recording
+    from labrig.run_state import EndedBy
 
     candidates = [c for c in (t.best, t.runner_up) if c is not None]
     out = args.out or Path(f"tune-{t.objective}-{t.load_kg * 1e3:g}g.h5")
@@ -132,7 +133,13 @@ def confirm(t: Tuned, args: argparse.Namespace, rig: Path | None) -> str:
                 command += ["--rig", str(rig)]
             if number or out.exists():
                 command.append("--append")
-            if main(command) != 0:
+            before = len(_ended_by(out))
+            code = main(command)
+            # Ctrl-C: before any output the run exits 130; mid-run it records the run aborted
+            # by it and exits 1. Either way the run is at 0 V and said so: tune is interrupted
+            if code == EXIT_INTERRUPTED or (code and EndedBy.CTRL_C in _ended_by(out)[before:]):
+                raise KeyboardInterrupt
+            if code != 0:
                 raise LabrigError(f"the run of {describe(c)} on the rig did not complete")
     with open_recording(out) as rec:
         runs = rec.runs[-len(candidates) :]
@@ -158,3 +165,13 @@ def _sequence(c: Candidate, load_kg: float, cycles: int) -> str:
     lines += [f"{name} = {value!r}" for name, value in c.drive.items()]
     lines += ["[run]", f"cycles = {cycles}", "[physics]", f"load_kg = {load_kg!r}"]
     return "\n".join(lines) + "\n"
+
+
+def _ended_by(out: Path) -> list[str]:
+    """How each run recorded in ``out`` ended (none: no file yet)."""
+    from labrig.recording import open as open_recording
+
+    if not out.exists():
+        return []
+    with open_recording(out) as rec:
+        return [run.ended_by for run in rec.runs]

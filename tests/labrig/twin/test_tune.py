@@ -5,15 +5,22 @@ Nothing here is timed (the < 30 s of the issue is bench/bench_study.py's figure)
 
 from __future__ import annotations
 
+import os
+import signal
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+import labrig.dry_run
 from drivers.ni_products import PCI_6733
 from labrig.cli.main import main
 from labrig.config import load_rig
+from labrig.engine import OpenLoopSource
 from labrig.plan import plan_point
+from labrig.recording import open as open_recording
 from labrig.sequence import DriveSpec, Point, RunSpec
 from labrig.twin.points import Setting, evaluate
 from labrig.twin.tune import Candidate, tune
@@ -117,6 +124,46 @@ def test_confirm_runs_on_the_bundled_rig_tune_searched_when_the_rig_is_named(
     with open_recording(tmp_path / "c.h5") as rec:
         assert [r.status for r in rec.runs] == ["complete", "complete"]
         assert all(r.rig_config["name"] == "simulated paper bench" for r in rec.runs)
+
+
+@pytest.mark.parametrize("when", ["before any output", "mid-run"])
+def test_ctrl_c_in_a_confirmation_run_ends_tune_as_interrupted(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    when: str,
+) -> None:
+    """A Ctrl-C during --confirm's `labrig run` ends it at 0 V (it exits 130 before any output,
+    1 with the run recorded "aborted, ctrl-c" mid-run); tune then ends at once with 130 and
+    "interrupted", the runner-up never run, not exit 1 saying the run did not complete."""
+    sent: list[int] = []
+
+    def ctrl_c_once(original: Callable[..., Any]) -> Callable[..., Any]:
+        def hooked(*args: Any, **kwargs: Any) -> Any:
+            if not sent:
+                sent.append(1)
+                os.kill(os.getpid(), signal.SIGINT)  # the run's own handler takes it
+            return original(*args, **kwargs)
+
+        return hooked
+
+    if when == "before any output":  # while the run plans (dry run): nothing output yet
+        monkeypatch.setattr(labrig.dry_run, "dry_run", ctrl_c_once(labrig.dry_run.dry_run))
+    else:  # after the first sensor block of the drive
+        measured = OpenLoopSource.measured
+        monkeypatch.setattr(OpenLoopSource, "measured", ctrl_c_once(measured))
+    out = tmp_path / "confirm.h5"
+    held = ["--amplitude-v", "100", "--frequency-hz", "500", "--rise-share", "0.5"]
+    args = ["tune", "--load-g", "1", *held, "--waveform", "power", "--cycles", "20"]
+    assert main([*args, "--confirm", "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert sent and err.splitlines()[-1] == "labrig: interrupted", err
+    assert "did not complete" not in err
+    if when == "mid-run":
+        with open_recording(out) as rec:
+            assert [(r.status, r.ended_by) for r in rec.runs] == [("aborted", "ctrl-c")]
+    else:
+        assert not out.exists()
 
 
 @pytest.mark.parametrize(
