@@ -209,13 +209,23 @@ def _require_repeating(run: RunData, base: FrictionParams, path: Path) -> None:
     """`ConfigError` if the model of ``run`` at the rig's values has no repeating cycle by its
     second (a drive without a rest whose rotor keeps speeding up or slowing down)."""
     ends = _model_ends(_params(base, {}, run.preload_n, run.load_kg), run)
-    second, third = ends[1] - ends[0], ends[2] - ends[1]
-    if abs(third - second) > REPEAT_TOLERANCE * abs(second):
+    change = _cycle_change(ends[1] - ends[0], ends[2] - ends[1])
+    if change is not None:
         raise ConfigError(
             f"{path}: run {run.number}: its drive's cycles still change after the first "
-            f"({(third / second - 1) * 100:+.2g} % from the second to the third), so its mean "
-            "step depends on how many were run; identify fits drives whose cycles repeat"
+            f"({change}), so its mean step depends on how many were run; identify fits "
+            "drives whose cycles repeat"
         )
+
+
+def _cycle_change(second_rad: float, third_rad: float) -> str | None:
+    """How the modelled third cycle's step differs from the second's, None within
+    REPEAT_TOLERANCE (two steps of 0 rad repeat: a drive that does not move)."""
+    if abs(third_rad - second_rad) <= REPEAT_TOLERANCE * abs(second_rad):
+        return None
+    if second_rad == 0:  # no ratio to a step that did not move
+        return f"the second does not move, the third steps {third_rad:.3g} rad"
+    return f"{(third_rad / second_rad - 1) * 100:+.2g} % from the second to the third"
 
 
 def _run_data(run: Run, config: RigConfig, base: FrictionParams, bench: SimBench) -> RunData:

@@ -176,6 +176,23 @@ def test_a_drive_whose_cycles_do_not_repeat_is_refused(
     assert "cycles still change after the first" in err and err.count("\n") == 1
 
 
+@pytest.mark.parametrize(
+    ("second_rad", "third_rad", "said"),
+    [
+        (0.0, 1.2e-6, "the second does not move, the third steps 1.2e-06 rad"),  # no ratio
+        (2.0e-4, 2.2e-4, "+10 % from the second to the third"),
+        (2.0e-4, 2.0002e-4, None),  # 0.1 %: within REPEAT_TOLERANCE (0.2 %)
+        (0.0, 0.0, None),  # a drive that does not move repeats
+    ],
+)
+def test_the_refusal_says_how_the_modelled_cycles_change(
+    second_rad: float, third_rad: float, said: str | None
+) -> None:
+    """The one line of a drive whose modelled cycles still change: a second cycle that did not
+    move (a rotor that starts in the third) has no ratio, and no ZeroDivisionError either."""
+    assert ident._cycle_change(second_rad, third_rad) == said
+
+
 def test_the_preset_it_writes_is_the_identified_physics(
     identified: ident.Identification,
     recorded: dict[str, Path],
