@@ -138,8 +138,11 @@ def test_a_flush_reuses_its_buffers_instead_of_allocating_one_per_flush(tmp_path
         buffers = [daq._buffer, spa._buffer]
         peak = _traced_peak_bytes(run, drive[half:], blocks[half:])
         assert [daq._buffer, spa._buffer] == buffers and daq.capacity >= per_flush * drive_n
-        # a sensor block's few KiB of temporaries (its time_s) at most
-        assert peak < drive[0].nbytes // 2, f"{peak:,} bytes for blocks of {drive[0].nbytes:,}"
+        # less than one drive block: a sensor block's temporaries (its time_s) and h5py's
+        # objects of a write (in the whole suite up to 55 kB, against 80 kB a block; the
+        # concatenation per flush this replaces held a whole flush, 5 blocks, and each block was
+        # copied twice more)
+        assert peak < drive[0].nbytes, f"{peak:,} bytes for blocks of {drive[0].nbytes:,}"
         run.finish("complete")
     with labrig.recording.open(tmp_path / "r.h5") as recording:  # all there, in order
         (run_read,) = recording.runs
