@@ -406,6 +406,7 @@ class MovePanel(QWidget):
         nothing output."""
         from labrig.cli.move_cmd import Move, move_spec
         from labrig.output_name import default_output_path
+        from labrig.positioning.on_rig import check_memory
 
         rig = self._ready()
         if rig is None:
@@ -429,6 +430,9 @@ class MovePanel(QWidget):
         reference = AngleReference.of(rig.config)
         try:
             spec = move_spec(args, reference)  # beyond the soft limits: refused here
+            # as labrig move does: a memory file that is not labrig's would fail the move
+            # after the amplifier was enabled
+            check_memory(rig.config)
         except LabrigError as exc:
             return self._refuse(one_line(exc))
         out = default_output_path(self.output_dir, "move")

@@ -197,6 +197,28 @@ def test_a_target_beyond_the_soft_limits_is_refused_with_one_line_and_no_output(
     assert panel.go_button.isEnabled()  # ready for a target that is allowed
 
 
+def test_a_memory_that_is_not_labrigs_is_refused_with_one_line_and_no_output(
+    qtbot: QtBot, make_window: Callable[..., MainWindow], tmp_path: Path, outputs: dict[str, int]
+) -> None:
+    """As labrig move refuses it: a positioner memory file next to the rotor's that does not
+    read is said before the move, not a failure after the amplifier was enabled."""
+    rig = tmp_path / "rig.toml"
+    text = (ROOT / "configs" / "sim.toml").read_text(encoding="utf-8")
+    state = f'[sim]\nrotor_state_file = "{(tmp_path / "rotor.json").as_posix()}"'
+    rig.write_text(text.replace("[sim]", state, 1), encoding="utf-8")
+    (tmp_path / "rotor.json.positioner.json").write_text("{not json", encoding="utf-8")
+    window = make_window(rig)
+    window.tabs.setCurrentWidget(window.move_panel)
+    panel = window.move_panel
+    type_into(qtbot, panel.target, "1")
+    click(qtbot, panel.go_button)
+    text = panel.message.text()
+    assert "not what a positioner learned" in text and "\n" not in text
+    assert not panel.busy and outputs == {"enable": 0, "start": 0}
+    assert not list(window.output_dir.glob("*.h5"))
+    assert window.rig_panel.output_state is Output.SAFE
+
+
 def test_where_shows_the_angle_without_energising(
     qtbot: QtBot, panel: MovePanel, outputs: dict[str, int]
 ) -> None:
