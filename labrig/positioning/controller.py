@@ -211,8 +211,10 @@ class Positioner:
     def finished(self, stream: StreamTime) -> None:
         if self.phases and self.phases[-1].name == self.phase.value:
             return
-        if self.phase is not MovePhase.DONE:
-            self.phases.append(PhaseSpan(self.phase.value, self._phase_start_s, stream.sensor_s))
+        if self.phase is not MovePhase.DONE:  # closed by a failure or an abort, at the sensor's
+            # time: a phase begun at the write front, ahead of it, ends where it began
+            end_s = max(stream.sensor_s, self._phase_start_s)
+            self.phases.append(PhaseSpan(self.phase.value, self._phase_start_s, end_s))
 
     # --- what the move reports ----------------------------------------------------------
 

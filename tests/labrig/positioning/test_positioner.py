@@ -12,7 +12,7 @@ import pytest
 from drivers.errors import ConfigError
 from drivers.types import SampleBlock
 from labrig.engine import RunControl
-from labrig.positioning import MoveSpec
+from labrig.positioning import MovePhase, MoveSpec, Positioner
 from labrig.run_state import Paused, Resumed, RunStatus
 from tests.labrig.positioning.moves import move, sim_rig
 
@@ -206,6 +206,30 @@ def test_an_abort_mid_move_ends_at_the_safe_state() -> None:
     out = done.positioner.outcome()
     assert out.parked is None and not out.within_tolerance  # it never parked: it was stopped
     assert out.phases[-1].name == "coarse"
+
+
+def test_a_phase_closed_by_a_failure_ends_no_earlier_than_it_began(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Fine begins at the write front, ahead of the sensor by the write-ahead; a failure the
+    moment it begins closes it at the sensor's time, which is earlier: the span is recorded
+    ending where it began, never before (it read "fine 146.0-110.0 ms")."""
+    control = RunControl()
+    enter = Positioner._enter
+
+    def fail_on_fine(self: Positioner, phase: MovePhase, at_s: float) -> None:
+        enter(self, phase, at_s)
+        if phase is MovePhase.FINE:
+            control.abort("a failure as fine begins")
+
+    monkeypatch.setattr(Positioner, "_enter", fail_on_fine)
+    with sim_rig() as rig:
+        done = move(rig, MoveSpec(1.3e-3, tolerance_rad=TOL), control=control)
+    assert done.result.status is RunStatus.ABORTED
+    phases = done.positioner.outcome().phases
+    assert [p.name for p in phases] == ["locate", "coarse", "fine"]
+    assert all(p.end_s >= p.start_s for p in phases), phases
+    assert phases[-1].end_s == phases[-1].start_s  # the sensor had not reached it yet
 
 
 def test_a_velocity_limit_slows_the_coarse_steps_and_is_kept() -> None:
