@@ -1,6 +1,8 @@
 """The fused chain (issue 17): `simulate` x real time, the simulated bench's device chain and
-the bare integrator in ns per drive sample, the stages one after the other ("before") and
-fused ("after") interleaved in one run.
+the bare integrator in ns per drive sample, the stages one after the other ("staged (same
+kernels)") and fused interleaved in one run. The staged loops are today's `Rotor.advance`,
+`SpaResponse` and device stages, which the fusion rewrote onto the same inlined kernels: the
+ratios are fused vs staged on those kernels, not vs the code before the fusion.
 
 Run: .venv/bin/python bench/bench_simulate.py [--runs N]
 Prints figures only (medians of N runs, wall and CPU time: CPU time is what a loaded
@@ -41,6 +43,7 @@ DRIVE = PowerDrive(100.0, 500.0, 16, 1e-3, 20e-6)  # Fig. 10's best n at 0 g
 CYCLES = round(DRIVE_S * DRIVE.frequency_hz)
 CHAIN_S = 1.0  # of drive through the devices per timed run
 BLOCK = 10_000  # samples per Rotor.advance, as the bench's 10 ms reads
+STAGED = "staged (same kernels): one stage each"  # not the code before the fusion
 
 
 def timed(run: Callable[[], object]) -> tuple[float, float]:
@@ -51,7 +54,7 @@ def timed(run: Callable[[], object]) -> tuple[float, float]:
 
 
 def staged_simulate() -> None:
-    """`simulate` as it was before the fusion: the stages one after the other."""
+    """`simulate` as the stages one after the other, each on today's (fused-era) kernels."""
     params = PRESETS["paper"]
     volts = DRIVE.samples(RATE_HZ, CYCLES)
     trajectory = Rotor(params, RATE_HZ).advance(SpaResponse(params, RATE_HZ)(volts))
@@ -67,7 +70,7 @@ def staged_simulate() -> None:
 
 
 def staged_chain(bench: SimBench) -> Callable[[np.ndarray], np.ndarray]:
-    """The bench's chain as it was before the fusion: each device over the block in turn."""
+    """The bench's chain staged: each device over the block in turn, on the same kernels."""
 
     def chain(daq_v: np.ndarray) -> np.ndarray:
         spa_v = bench.amp.output(daq_v)
@@ -154,12 +157,12 @@ def main() -> None:
     runs = parser.parse_args().runs
     params = PRESETS["paper"]
     cases: dict[str, Callable[[], object]] = {
-        "before: stages one after the other": staged_simulate,
-        "after: simulate (trajectory kept)": lambda: simulate(params, DRIVE, RATE_HZ, CYCLES),
-        "after: simulate_cycles (streamed)": lambda: list(
+        STAGED: staged_simulate,
+        "fused: simulate (trajectory kept)": lambda: simulate(params, DRIVE, RATE_HZ, CYCLES),
+        "fused: simulate_cycles (streamed)": lambda: list(
             simulate_cycles(params, DRIVE, RATE_HZ, CYCLES)
         ),
-        "after: cycle_steps": lambda: cycle_steps(params, DRIVE, RATE_HZ, CYCLES),
+        "fused: cycle_steps": lambda: cycle_steps(params, DRIVE, RATE_HZ, CYCLES),
     }
     for case in cases.values():  # numba caches loaded, imports done
         timed(case)
@@ -183,26 +186,26 @@ def main() -> None:
         f"({CYCLES} cycles, {CYCLES * DRIVE.period_samples(RATE_HZ) / 1e6:g} M samples), "
         f"median of {runs}:"
     )
-    base_wall = median_pair(simulate_times["before: stages one after the other"], 0)
-    base_cpu = median_pair(simulate_times["before: stages one after the other"], 1)
+    base_wall = median_pair(simulate_times[STAGED], 0)
+    base_cpu = median_pair(simulate_times[STAGED], 1)
     for name, pairs in simulate_times.items():
         wall, cpu = median_pair(pairs, 0), median_pair(pairs, 1)
         print(
             f"  {name:38} wall {wall * 1e3:7.1f} ms = {DRIVE_S / wall:6.1f}x real time; "
             f"CPU {cpu * 1e3:7.1f} ms = {DRIVE_S / cpu:6.1f}x real time "
-            f"(x{base_wall / wall:.1f} / x{base_cpu / cpu:.1f} on before)"
+            f"(x{base_wall / wall:.1f} / x{base_cpu / cpu:.1f} on staged)"
         )
     print(f"\nns per drive sample, median of {runs} (wall / CPU):")
     staged = (median_pair(chain[False], 0), median_pair(chain[False], 1))
     fused = (median_pair(chain[True], 0), median_pair(chain[True], 1))
     rotor = (median_pair(bare, 0), median_pair(bare, 1))
-    print(f"  device chain, before (stages):   {staged[0]:6.1f} / {staged[1]:6.1f}")
+    print(f"  device chain, staged (same kernels): {staged[0]:6.1f} / {staged[1]:6.1f}")
     print(
-        f"  device chain, after (fused):     {fused[0]:6.1f} / {fused[1]:6.1f}  "
+        f"  device chain, fused:                 {fused[0]:6.1f} / {fused[1]:6.1f}  "
         f"(x{staged[0] / fused[0]:.1f} / x{staged[1] / fused[1]:.1f} faster)"
     )
     print(
-        f"  bare integrator (Rotor.advance): {rotor[0]:6.1f} / {rotor[1]:6.1f}  "
+        f"  bare integrator (Rotor.advance):     {rotor[0]:6.1f} / {rotor[1]:6.1f}  "
         f"(the fused chain costs x{fused[0] / rotor[0]:.1f} / x{fused[1] / rotor[1]:.1f} of it)"
     )
     print("\n`labrig simulate --n 16 --cycles N` in a fresh process (start-up included):")
