@@ -28,21 +28,9 @@ from labrig.analysis.steps import StepStats
 from labrig.cli.main import main
 from labrig.gui.browser import Browser
 from labrig.recording.reader import Run
+from tests.labrig.paper_sequences import power_sweep
 
-FIG10_1G_N8 = """\
-[drive]
-waveform = "power"
-amplitude_v = 100.0
-frequency_hz = 500.0
-rise_s = 1e-3
-return_s = 20e-6
-[run]
-cycles = 20
-[sweep]
-mode = "grid"
-load_kg = [1.0e-3]
-n = [8]
-"""
+FIG10_1G_N8 = power_sweep(20, [1.0e-3], [8])
 
 
 def cli_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict:

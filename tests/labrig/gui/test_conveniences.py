@@ -29,23 +29,9 @@ from labrig.gui.rig_panel import Output
 from labrig.gui.window import DEFAULT_SIZE, MainWindow
 from labrig.reproduce import Curve, Figure, Panel
 from tests.labrig.gui.conftest import RUN_TIMEOUT_MS, wait_idle
+from tests.labrig.paper_sequences import power_sweep
 
-SWEEP = """
-[drive]
-waveform = "power"
-amplitude_v = 100.0
-frequency_hz = 500.0
-rise_s = 1e-3
-return_s = 20e-6
-
-[run]
-cycles = 4
-
-[sweep]
-mode = "grid"
-load_kg = [0.0, 1.0e-3]
-n = [4, 10, 16]
-"""
+SWEEP = power_sweep(4, [0.0, 1.0e-3], [4, 10, 16])
 
 
 @pytest.fixture(autouse=True)

@@ -13,6 +13,7 @@ import pytest
 import labrig.recording
 from labrig.cli.main import main
 from labrig.recording import Recorder
+from tests.labrig.paper_sequences import power_sweep
 from tests.labrig.recording import example
 from tests.labrig.recording.conftest import PROVENANCE, record
 
@@ -83,31 +84,14 @@ def test_every_nxdata_group_names_datasets_that_exist(recorded: Callable[..., Pa
                 assert name in g and g[name].shape == g[names[0]].shape, (g.name, name)
 
 
-SWEEP_SEQUENCE = """rig = "{rig}"
-
-[drive]
-waveform = "power"
-amplitude_v = 100.0
-frequency_hz = 500.0
-rise_s = 1e-3
-return_s = 20e-6
-
-[run]
-cycles = 6
-
-[sweep]
-mode = "grid"
-load_kg = [0.0, 1.0e-3]
-n = [4, 10, 16]
-"""
-
-
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 2 x 3 sweep (load outermost) recorded by `labrig run` on the simulated rig."""
     folder = tmp_path_factory.mktemp("sweep")
     sequence = folder / "sweep.toml"
-    sequence.write_text(SWEEP_SEQUENCE.format(rig=(ROOT / "configs" / "sim.toml").as_posix()))
+    sequence.write_text(
+        power_sweep(6, [0.0, 1.0e-3], [4, 10, 16], rig=ROOT / "configs" / "sim.toml")
+    )
     out = folder / "sweep.h5"
     assert main(["run", str(sequence), "--out", str(out), "--seed", "3"]) == 0
     return out

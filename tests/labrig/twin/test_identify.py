@@ -22,6 +22,7 @@ from labrig.config import load_rig
 from labrig.config.resolve import physics_params
 from labrig.twin import identify as ident
 from sim_backend.physics import PRESETS
+from tests.labrig.paper_sequences import power_sweep
 
 ROOT = Path(__file__).resolve().parents[3]
 SEQUENCES = ROOT / "configs" / "sequences"
@@ -34,21 +35,7 @@ HIDDEN = {
     "stroke_m": 2.1e-7,
 }
 TRUE = PRESETS["paper"].with_values(**HIDDEN)
-FIT_SEQUENCE = """
-rig = "{rig}"
-[drive]
-waveform = "power"
-amplitude_v = 100.0
-frequency_hz = 500.0
-rise_s = 1e-3
-return_s = 20e-6
-[run]
-cycles = 6
-[sweep]
-mode = "grid"
-load_kg = {loads}
-n = [3, 8, 14, 22]
-"""
+FIT_NS = [3, 8, 14, 22]
 
 
 def _rig(folder: Path, **extra: object) -> Path:
@@ -66,9 +53,9 @@ def _record(folder: Path, sequence: Path, name: str) -> Path:
     return out
 
 
-def _fit_sequence(folder: Path, loads: str) -> Path:
+def _fit_sequence(folder: Path, loads: list[float]) -> Path:
     path = folder / f"fit-{len(loads)}.toml"
-    path.write_text(FIT_SEQUENCE.format(rig=folder / "hidden.toml", loads=loads), "utf-8")
+    path.write_text(power_sweep(6, loads, FIT_NS, rig=folder / "hidden.toml"), "utf-8")
     return path
 
 
@@ -307,7 +294,7 @@ def test_runs_without_cycles_and_files_without_runs_are_refused(
     text = rig.read_text(encoding="utf-8")
     faults = "[faults]\nsensor_dropout_at_s = 0.0\nsensor_dropout_s = 100.0"
     rig.write_text(text.replace("[faults]", faults, 1), encoding="utf-8")
-    sequence = _fit_sequence(tmp_path, "[0.0]")
+    sequence = _fit_sequence(tmp_path, [0.0])
     out = tmp_path / "blind.h5"
     main(["run", str(sequence), "--rig", str(rig), "--out", str(out)])
     capsys.readouterr()
@@ -333,7 +320,7 @@ def test_a_rigs_preset_file_is_what_it_holds(tmp_path: Path) -> None:
     rig = _rig(tmp_path)
     text = rig.read_text(encoding="utf-8").replace('preset = "paper"', 'preset = "bench.toml"')
     rig.write_text(text, encoding="utf-8")
-    sequence = _fit_sequence(tmp_path, "[0.0]")
+    sequence = _fit_sequence(tmp_path, [0.0])
     short = sequence.read_text(encoding="utf-8").replace("n = [3, 8, 14, 22]", "n = [8]")
     sequence.write_text(short.replace("cycles = 6", "cycles = 2"), encoding="utf-8")
     data, config = ident.read_runs(_record(tmp_path, sequence, "bench"))
@@ -349,7 +336,7 @@ def test_a_fixed_load_is_read_from_the_sequence(tmp_path: Path) -> None:
     of a recording through the real drivers has) is not among the run's parameters: identify
     reads it from the recorded sequence, not as 0 g."""
     _rig(tmp_path)
-    text = _fit_sequence(tmp_path, "[0.0]").read_text(encoding="utf-8")
+    text = _fit_sequence(tmp_path, [0.0]).read_text(encoding="utf-8")
     sequence = tmp_path / "fixed.toml"
     fixed = text.replace('mode = "grid"\nload_kg = [0.0]\n', "").replace(
         "[sweep]", "[physics]\nload_kg = 1e-3\n[sweep]"
