@@ -12,6 +12,9 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from labrig.twin.tune import Candidate, Tuned
 
+# What labrig.twin.tune.Twin.value knows how to score; declared here, where argparse needs
+# them, so that `labrig --help` imports no twin module (its numpy/scipy chain).
+OBJECTIVES = ("velocity", "step", "step-per-charge")
 HOLDS = (  # option, the search's parameter, its unit
     ("--amplitude-v", "amplitude_v", "V"),
     ("--frequency-hz", "frequency_hz", "Hz"),
@@ -21,8 +24,6 @@ HOLDS = (  # option, the search's parameter, its unit
 
 
 def register(sub: Any) -> None:
-    from labrig.twin.tune import OBJECTIVES
-
     p = sub.add_parser(
         "tune",
         help="find the drive that maximises the step, velocity or step per charge on the twin",

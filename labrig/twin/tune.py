@@ -31,7 +31,6 @@ if TYPE_CHECKING:
     from labrig.config import RigConfig
     from labrig.plan import PointPlan
     from labrig.rig import Check
-OBJECTIVES = ("velocity", "step", "step-per-charge")
 # The search box per waveform: (name, low, high, log). Rise share is the rise's part of the
 # period (a power drive's rise_s = share / frequency); wide enough that the preflight, not
 # the box, bounds a real rig.
