@@ -20,11 +20,10 @@ from labrig.analysis.steps import CycleResult, StepSummary
 from labrig.config import rig_from_text
 from labrig.config.resolve import physics_params
 from labrig.config.schema import FaultsConfig
-from labrig.plan import analysis_timing
 from labrig.recording.reader import Run
+from labrig.recording.reanalysis import run_timing
 from labrig.rig import sim_bench
-from labrig.sequence import MECHANICAL, DriveSpec, drive_keys
-from labrig.waveforms import Waveform
+from labrig.sequence import MECHANICAL
 
 STREAM = "displacement"
 
@@ -71,8 +70,7 @@ def replay(run: Run, preset: str | None = None) -> Replay:
     sensor.start()
     output.start()
 
-    drive = _drive(run)
-    analysis = MeasuredCycles(analysis_timing(drive, config, params))  # the engine's
+    analysis = MeasuredCycles(run_timing(run, config, params))  # the engine's
     for cycle in recorded.cycles:
         analysis.add_cycle(cycle.start_s)
     wanted, got = run.streams[STREAM].samples, 0
@@ -89,8 +87,3 @@ def replay(run: Run, preset: str | None = None) -> Replay:
         got += len(block)
         replayed += analysis.add_block(block)
     return Replay(recorded, StepSummary(tuple(replayed), analysis.summary().frequency_hz), source)
-
-
-def _drive(run: Run) -> Waveform:
-    names = {p.name for p in drive_keys()}
-    return DriveSpec(**{k: v for k, v in run.parameters.items() if k in names}).build()

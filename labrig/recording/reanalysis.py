@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from labrig.analysis.steps import CycleResult, StepStats
     from labrig.config import RigConfig
     from labrig.recording.reader import Run
+    from sim_backend.physics import FrictionParams
 
 
 def recorded_mode(run: Run, stats: StepStats, cycles: Sequence[CycleResult]) -> str | None:
@@ -51,19 +52,31 @@ def _modes(cycles: Sequence[CycleResult]) -> list[tuple[float, str]]:
 
 
 def _timing(run: Run) -> CycleTiming:
-    """The timing the engine's plan read the run by (`labrig.plan.analysis_timing`)."""
-    from labrig.plan import analysis_timing
-    from labrig.sequence import DriveSpec, drive_keys
+    """The timing the engine's plan read the run by, from its recorded rig and physics."""
     from sim_backend.physics import FrictionParams
 
-    names = {p.name for p in drive_keys()}
     simulation = run.simulation
-    try:  # a TypeError: a parameter this labrig no longer knows (an older file)
-        drive = DriveSpec(**{k: v for k, v in run.parameters.items() if k in names}).build()
+    try:  # a TypeError: a physics parameter this labrig no longer knows (an older file)
         params = None if simulation is None else FrictionParams(**simulation.physics)  # type: ignore[arg-type]
     except TypeError as exc:
         raise ConfigError(f"run {run.number}: {exc}") from None
-    return analysis_timing(drive, _rig(run.rig_config_toml), params)
+    return run_timing(run, _rig(run.rig_config_toml), params)
+
+
+def run_timing(run: Run, config: RigConfig, params: FrictionParams | None) -> CycleTiming:
+    """The timing the engine's plan (`labrig.plan.analysis_timing`) reads a run of the
+    recorded drive by, on ``config`` with physics ``params`` (None: a real rig's motor);
+    `labrig.replay` reads a replay by it too. A ConfigError for a drive parameter this
+    labrig does not know (an older file)."""
+    from labrig.plan import analysis_timing
+    from labrig.sequence import DriveSpec, drive_keys
+
+    names = {p.name for p in drive_keys()}
+    try:
+        drive = DriveSpec(**{k: v for k, v in run.parameters.items() if k in names}).build()
+    except TypeError as exc:
+        raise ConfigError(f"run {run.number}: {exc}") from None
+    return analysis_timing(drive, config, params)
 
 
 @functools.lru_cache(maxsize=8)
