@@ -130,6 +130,12 @@ class MotorConfig:
     contact_radius_m: float = _opt(2e-3, ge=1e-5, le=1, doc="rotor radius where the SPAs grip, m")
     # shear plates give ~1 nm/V (the paper: 2.34 nm/V), stacks hundreds
     stroke_m_per_v: float = _opt(2.34e-9, ge=1e-12, le=1e-6, doc="SPA shear stroke per volt, m/V")
+    # a real bench has no rotor state file to sit beside (labrig.positioning.memory)
+    positioner_state_file: str | None = _opt(
+        None,
+        doc="keep what labrig move learns (steps, stroke, release drag) here between "
+        "commands; unset: beside sim.rotor_state_file when simulated, else nowhere",
+    )
 
 
 @dataclass(frozen=True)

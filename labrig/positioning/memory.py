@@ -6,8 +6,10 @@ The file sits beside the simulated rotor's state, ``<sim.rotor_state_file>.posit
 (the two describe one bench: deleting the rotor's state forgets both), and holds one
 `Knowledge` per *condition*: the drive (shape and parameters, the base number chosen for the
 load) and the bench's physics (load, preload, ...). A move under another load starts from
-the physics again; coming back to a load starts from what was learned there. A rig without
-a rotor state file (a real bench) keeps nothing between commands.
+the physics again; coming back to a load starts from what was learned there. A real bench
+has no rotor state file: it keeps its knowledge in ``motor.positioner_state_file`` (which
+any rig may set; it wins over the simulated default), and without it nothing between
+commands.
 
 Written to a temporary file and renamed (a reader never sees half of it); a file that does
 not read as such is refused in one line before any output.
@@ -31,7 +33,10 @@ KEEP_RELEASES = 64  # per sign of edge, the latest: the drag's line is fitted to
 
 
 def path_of(config: RigConfig) -> Path | None:
-    """Where ``config``'s rig keeps what its positioner learned; None: nowhere."""
+    """Where ``config``'s rig keeps what its positioner learned (``motor.positioner_state_file``,
+    else beside the simulated rotor's state); None: nowhere."""
+    if config.motor.positioner_state_file:
+        return Path(config.motor.positioner_state_file).expanduser()
     state = config.sim.rotor_state_file if config.uses_sim else None
     return Path(state + SUFFIX) if state else None
 

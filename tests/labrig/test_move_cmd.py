@@ -10,6 +10,7 @@ any controller, with numbers known in advance.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -25,8 +26,10 @@ import labrig.recording
 from drivers.types import SampleBlock
 from labrig.cli import move_cmd
 from labrig.cli.main import main
+from labrig.config import load_rig
 from labrig.drive_source import DriveBlock, StreamTime
 from labrig.plan import PointPlan
+from labrig.positioning import memory
 from labrig.positioning.move import AngleWindow, MoveOutcome, MoveSpec, PhaseSpan
 from labrig.rig import Rig
 from labrig.where import AngleReference, mean_angle
@@ -319,15 +322,22 @@ def test_a_sequences_move_beyond_the_sensor_is_refused_before_any_output(
     assert not out.exists() and stand_in == []
 
 
+@pytest.mark.parametrize("kept_in", ["beside the rotor", "motor.positioner_state_file"])
 def test_a_second_move_starts_from_the_steps_the_first_learned(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kept_in: str
 ) -> None:
     """Two `labrig move` commands with the real controller on one simulated bench: the
-    second starts from the forward step the first learned (kept beside the rotor's state),
-    so its coarse phase steps at once instead of one cycle and a write-ahead (0.05 s) to
-    measure it; the step it then learns is the same bench's, within 2 %."""
+    second starts from the forward step the first learned (kept beside the rotor's state,
+    or where ``motor.positioner_state_file`` says: a real bench's key), so its coarse phase
+    steps at once instead of one cycle and a write-ahead (0.05 s) to measure it; the step
+    it then learns is the same bench's, within 2 %."""
     rig = rig_file(tmp_path)
-    memory = tmp_path / "rotor.json.positioner.json"
+    kept_file = tmp_path / "rotor.json.positioner.json"
+    if kept_in != "beside the rotor":
+        kept_file = tmp_path / "motor" / "learned.json"
+        kept_file.parent.mkdir()
+        with rig.open("a", encoding="utf-8") as f:
+            f.write(f'[motor]\npositioner_state_file = "{kept_file.as_posix()}"\n')
     shown = []
     for n, target in enumerate(("2e-3", "4e-3")):
         argv = ["move", "--to", target, "--rig", str(rig), "--out", str(tmp_path / f"{n}.h5")]
@@ -335,9 +345,9 @@ def test_a_second_move_starts_from_the_steps_the_first_learned(
         captured = capsys.readouterr()
         assert code == 0, captured.err
         shown.append(json.loads(captured.out))
-        assert memory.exists()
+        assert kept_file.exists()
     first, second = shown
-    kept = json.loads(memory.read_text(encoding="utf-8"))["conditions"]
+    kept = json.loads(kept_file.read_text(encoding="utf-8"))["conditions"]
     (condition,) = kept.values()  # one drive on one load
     assert condition["step_rad"]["1"] == pytest.approx(first["learned_step_forward_rad"], rel=0.02)
     coarse = [next(p["end_s"] - p["start_s"] for p in s["phases"] if p["name"] == "coarse")
@@ -347,6 +357,17 @@ def test_a_second_move_starts_from_the_steps_the_first_learned(
         first["learned_step_forward_rad"], rel=0.02
     )
     assert first["drive_n"] == second["drive_n"] == 16.0  # 0 g: the sequence's n suits it
+    assert list(tmp_path.glob("*.positioner.json")) == ([kept_file] if kept_in[0] == "b" else [])
+
+
+def test_a_real_bench_keeps_what_its_moves_learn_where_its_config_says(tmp_path: Path) -> None:
+    """The real-bench template keeps nothing until `motor.positioner_state_file` names a
+    file (a real rig has no simulated rotor state to keep it beside)."""
+    bench = load_rig(Path(__file__).resolve().parents[2] / "configs" / "bench-ni6733.toml")
+    assert not bench.uses_sim and memory.path_of(bench) is None
+    kept = tmp_path / "bench.positioner.json"
+    motor = dataclasses.replace(bench.motor, positioner_state_file=str(kept))
+    assert memory.path_of(dataclasses.replace(bench, motor=motor)) == kept
 
 
 def test_a_memory_that_does_not_read_is_refused_before_any_output(
