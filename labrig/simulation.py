@@ -4,9 +4,10 @@ No devices and no noise: the drive's volts go straight to the SPA stroke. This i
 `labrig simulate`, `labrig reproduce`, identify, tune, study and the design calculator
 build on. Every path here runs the drive through one compiled loop, `kernels.spa_rotor`
 (SPA response, integrator and per-cycle step extraction fused): `simulate` keeps the
-trajectory, `simulate_cycles` streams the cycles in constant memory, `cycle_steps` gives
-the steps alone. All three give the same numbers as the stages run one after the other
-(`SpaResponse`, `Rotor.advance`, `analyse_cycles`: tests/sim_backend/test_fused.py).
+trajectory, `simulate_cycles` streams the cycles in constant memory (`simulate_blocks` the
+same as columns, for a reader of many cycles), `cycle_steps` gives the steps alone. All give
+the same numbers as the stages run one after the other (`SpaResponse`, `Rotor.advance`,
+`analyse_cycles`: tests/sim_backend/test_fused.py).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 
 from drivers.errors import ConfigError
 from labrig.analysis import CycleResult, StepSummary
+from labrig.analysis.steps import MODES
 from labrig.waveforms import MAX_SAMPLES, Waveform
 from sim_backend.physics import SPA_DELAY_SAMPLES, FrictionParams, Rotor, Trajectory, phi0_rad
 from sim_backend.physics.spa import SpaResponse
@@ -49,7 +51,7 @@ def simulate(params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) 
     drive_v = drive.samples(rate_hz, cycles)
     run = _FusedRun(params, drive, rate_hz, cycles)
     trajectory, rows = run.advance(drive_v.size, keep=True)
-    summary = StepSummary(tuple(run.cycles(rows)), frequency_hz=rate_hz / run.period)
+    summary = StepSummary(tuple(run.block(rows).cycles()), frequency_hz=rate_hz / run.period)
     return SimulatedRun(params, drive, rate_hz, drive_v, trajectory, summary)
 
 
@@ -66,8 +68,49 @@ def simulate_cycles(
     samples at a time; any chunking gives the same cycles): no cap on the run's samples,
     only `cycle_steps`'s limits. A bad drive or count raises here, before the first cycle
     is asked for."""
+    blocks = simulate_blocks(params, drive, rate_hz, cycles, chunk_samples=chunk_samples)
+    return (cycle for block in blocks for cycle in block.cycles())
+
+
+def simulate_blocks(
+    params: FrictionParams,
+    drive: Drive,
+    rate_hz: float,
+    cycles: int,
+    *,
+    chunk_samples: int = CHUNK_SAMPLES,
+) -> Iterator[CycleBlock]:
+    """`simulate_cycles`'s cycles as they come, a block of columns per ``chunk_samples``
+    drive samples: for a reader of many cycles, which a Python object per cycle would
+    slow (`labrig simulate` formats its rows a block at a time). Raises as it does."""
     run = _FusedRun(params, drive, rate_hz, cycles)
-    return (cycle for rows in run.stream(chunk_samples) for cycle in run.cycles(rows))
+    return (run.block(rows) for rows in run.stream(chunk_samples))
+
+
+@dataclass(frozen=True, eq=False)
+class CycleBlock:
+    """Consecutive cycles of a run as columns: cycle ``first`` + k is row k."""
+
+    first: int
+    start_s: np.ndarray
+    step_rad: np.ndarray
+    overshoot_rad: np.ndarray
+    loss_rad: np.ndarray
+    mode_index: np.ndarray  # into `analysis.steps.MODES`
+
+    def __len__(self) -> int:
+        return int(self.step_rad.size)
+
+    @property
+    def mode_counts(self) -> np.ndarray:
+        """Cycles of each of `MODES`, in its order."""
+        return np.bincount(self.mode_index, minlength=len(MODES))
+
+    def cycles(self) -> Iterator[CycleResult]:
+        columns = (self.start_s, self.step_rad, self.overshoot_rad, self.loss_rad)
+        values = zip(*(c.tolist() for c in columns), self.mode_index.tolist(), strict=True)
+        for k, (start_s, step, overshoot, loss, mode) in enumerate(values, self.first):
+            yield CycleResult(k, start_s, step, overshoot, loss, MODES[mode])
 
 
 def cycle_steps(params: FrictionParams, drive: Drive, rate_hz: float, cycles: int) -> np.ndarray:
@@ -151,25 +194,21 @@ class _FusedRun:
         while self.done < self.total:
             yield self.advance(min(chunk_samples, self.total - self.done), keep=False)[1]
 
-    def cycles(self, rows: np.ndarray) -> Iterator[CycleResult]:
+    def block(self, rows: np.ndarray) -> CycleBlock:
         """Rows as cycles, numbered on from the ones already given; the modes as
         `analyse_cycles` decides them."""
-        for step, overshoot, loss, any_stuck, stuck_at_rise_end in rows.tolist():
-            k = self.closed
-            self.closed += 1
-            if not any_stuck:
-                mode = "slip-slip"
-            elif loss > self.loss_tolerance_rad:
-                mode = "stick-slip"
-            elif not stuck_at_rise_end:
-                mode = "stick-slip-shoot"
-            else:
-                mode = "stick-shoot"
-            yield CycleResult(
-                index=k,
-                start_s=(k * self.period + self.lag) / self.rate_hz,
-                step_rad=step,
-                overshoot_rad=overshoot,
-                loss_rad=loss,
-                mode=mode,
-            )
+        step, overshoot, loss, any_stuck, stuck_at_rise_end = rows.T
+        mode = np.select(
+            [any_stuck == 0.0, loss > self.loss_tolerance_rad, stuck_at_rise_end == 0.0],
+            [_SLIP_SLIP, _STICK_SLIP, _STICK_SLIP_SHOOT],
+            _STICK_SHOOT,
+        )
+        first = self.closed
+        self.closed += rows.shape[0]
+        start_s = (np.arange(first, self.closed) * self.period + self.lag) / self.rate_hz
+        return CycleBlock(first, start_s, step, overshoot, loss, mode)
+
+
+_SLIP_SLIP, _STICK_SLIP, _STICK_SLIP_SHOOT, _STICK_SHOOT = (
+    MODES.index(m) for m in ("slip-slip", "stick-slip", "stick-slip-shoot", "stick-shoot")
+)

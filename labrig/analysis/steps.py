@@ -129,14 +129,25 @@ class StepStats:
     mode_counts: tuple[int, ...] = (0,) * len(MODES)  # per `MODES`
 
     def added(self, cycle: CycleResult) -> StepStats:
-        count = self.count + 1
-        mean = 0.0 if self.count == 0 else self.mean_step_rad
-        delta = cycle.step_rad - mean
-        mean += delta / count
-        modes = list(self.mode_counts)
+        modes = [0] * len(MODES)
         if cycle.mode in MODES:  # a row a crash cut short has none
-            modes[MODES.index(cycle.mode)] += 1
-        return StepStats(count, mean, self.m2_rad2 + delta * (cycle.step_rad - mean), tuple(modes))
+            modes[MODES.index(cycle.mode)] = 1
+        return self.extended((cycle.step_rad,), modes)
+
+    def extended(self, steps_rad: Iterable[float], mode_counts: Iterable[int]) -> StepStats:
+        """These steps added in turn (the same numbers as `added` cycle by cycle), and
+        ``mode_counts`` cycles of each of `MODES`: a block of cycles at once."""
+        count, m2 = self.count, self.m2_rad2
+        mean = 0.0 if count == 0 else self.mean_step_rad
+        for step in steps_rad:
+            count += 1
+            delta = step - mean
+            mean += delta / count
+            m2 += delta * (step - mean)
+        if count == 0:
+            return self
+        modes = tuple(int(a + b) for a, b in zip(self.mode_counts, mode_counts, strict=True))
+        return StepStats(count, mean, m2, modes)
 
     @classmethod
     def of(cls, cycles: Iterable[CycleResult]) -> StepStats:

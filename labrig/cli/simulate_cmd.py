@@ -1,7 +1,9 @@
 """`labrig simulate`: one run of the bare physics (no devices) and its step analysis.
 
-The cycles are printed as they are computed (`simulation.simulate_cycles`), so a run of any
-length takes constant memory; the summary follows them.
+The cycles are printed as they are computed (`simulation.simulate_blocks`), so a run of any
+length takes constant memory; the summary follows them. The rows are formatted a block at a
+time, one %-format per block, not a json.dumps or an f-string per cycle: a long run's output
+cost as much as its physics that way.
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ from labrig.waveforms import DEFAULT_WAVEFORM, DIRECTION, WAVEFORMS, Waveform
 from labrig.waveforms import parameters as waveform_parameters
 
 if TYPE_CHECKING:
-    from labrig.analysis import CycleResult, StepSummary
+    from labrig.analysis import StepSummary
+    from labrig.simulation import CycleBlock
     from sim_backend.physics import FrictionParams
 
 
@@ -59,7 +62,7 @@ def register(sub: Any) -> None:
 
 def run_simulate(args: argparse.Namespace) -> int:
     from labrig.config.resolve import physics_params
-    from labrig.simulation import simulate_cycles
+    from labrig.simulation import simulate_blocks
 
     overrides = dict(_parse_setting(item) for item in args.set)
     if args.load_g is not None:
@@ -68,9 +71,9 @@ def run_simulate(args: argparse.Namespace) -> int:
         overrides["preload_n"] = args.preload_n
     params = physics_params(args.preset, overrides)
     drive = _drive(args)
-    cycles = simulate_cycles(params, drive, args.rate_hz, args.cycles)
+    blocks = simulate_blocks(params, drive, args.rate_hz, args.cycles)
     run = Run(params, drive, args.rate_hz, args.cycles)
-    lines = json_lines(run, cycles) if args.json else table_lines(run, cycles)
+    lines = json_lines(run, blocks) if args.json else table_lines(run, blocks)
     sys.stdout.writelines(line + "\n" for line in lines)
     return 0
 
@@ -126,10 +129,10 @@ class Run:
         self.params, self.drive, self.rate_hz, self.cycles = params, drive, rate_hz, cycles
         self.stats = StepStats()
 
-    def counted(self, cycles: Iterable[CycleResult]) -> Iterator[CycleResult]:
-        for cycle in cycles:
-            self.stats = self.stats.added(cycle)
-            yield cycle
+    def counted(self, blocks: Iterable[CycleBlock]) -> Iterator[CycleBlock]:
+        for block in blocks:
+            self.stats = self.stats.extended(block.step_rad.tolist(), block.mode_counts)
+            yield block
 
     @property
     def summary(self) -> StepSummary:
@@ -139,24 +142,19 @@ class Run:
         return StepSummary.running(self.stats, self.rate_hz / period)
 
 
-def json_lines(run: Run, cycles: Iterable[CycleResult]) -> Iterator[str]:
-    """One JSON object, indented, its cycles first (each as it comes), then the summary
-    and the parameters."""
+def json_lines(run: Run, blocks: Iterable[CycleBlock]) -> Iterator[str]:
+    """One JSON object, indented as json.dumps(indent=2) would, its cycles first (a block
+    of them as it comes), then the summary and the parameters."""
     yield '{\n  "cycles": ['
-    row_text = None  # each row is written when the next one comes, with its comma
-    for c in run.counted(cycles):
-        if row_text is not None:
-            yield row_text + ","
-        row = {
-            "index": c.index,
-            "step_rad": c.step_rad,
-            "overshoot_rad": c.overshoot_rad,
-            "loss_rad": c.loss_rad,
-            "mode": c.mode,
-        }
-        row_text = _indented(row, 4)
-    if row_text is not None:
-        yield row_text
+    rows_text = None  # each block is written when the next one comes, with its comma
+    for block in run.counted(blocks):
+        if not len(block):
+            continue
+        if rows_text is not None:
+            yield rows_text + ","
+        rows_text = _json_rows(block)
+    if rows_text is not None:
+        yield rows_text
     summary, drive = run.summary, run.drive
     params: dict[str, Any] = run.params.to_dict()
     params |= _shape_parameters(drive) | {
@@ -172,15 +170,44 @@ def json_lines(run: Run, cycles: Iterable[CycleResult]) -> Iterator[str]:
         "mode": summary.mode,
         "params": params,
     }
-    yield "  ],\n" + _indented(rest, 0)[2:]
+    yield "  ],\n" + "\n".join(json.dumps(rest, indent=2).splitlines()[1:])
 
 
-def _indented(value: Any, by: int) -> str:
-    return "\n".join(" " * by + line for line in json.dumps(value, indent=2).splitlines())
+# one cycle as json.dumps(row, indent=2) writes it at depth 2, its floats as repr writes
+# them (json's float text); the mode's text already quoted
+_JSON_ROW = (
+    '    {\n      "index": %d,\n      "step_rad": %r,\n      "overshoot_rad": %r,\n'
+    '      "loss_rad": %r,\n      "mode": %s\n    }'
+)
+_TABLE_ROW = "%5d  %10.2f  %14.2f  %10.2f  %s"  # a cycle: index, step, overshoot, loss [µrad]
 
 
-def table_lines(run: Run, cycles: Iterable[CycleResult]) -> Iterator[str]:
-    """The table of cycles, a line each as it comes, then the summary line."""
+def _rows(template: str, join: str, block: CycleBlock, scale: float, modes: Any) -> str:
+    """The block's cycles in one %-format: ``template`` per cycle, of its index, step,
+    overshoot and loss × ``scale`` and ``modes[mode index]``, joined by ``join``."""
+    columns = (block.step_rad, block.overshoot_rad, block.loss_rad)
+    index = range(block.first, block.first + len(block))
+    floats = ((c * scale).tolist() for c in columns)
+    texts = [modes[m] for m in block.mode_index.tolist()]
+    values = [v for row in zip(index, *floats, texts, strict=True) for v in row]
+    return join.join([template] * len(block)) % tuple(values)
+
+
+def _json_rows(block: CycleBlock) -> str:
+    import numpy as np
+
+    from labrig.analysis.steps import MODES
+
+    text = _rows(_JSON_ROW, ",\n", block, 1.0, [json.dumps(m) for m in MODES])
+    columns = (block.step_rad, block.overshoot_rad, block.loss_rad)
+    if not all(np.isfinite(c).all() for c in columns):  # as json.dumps spells them
+        text = text.replace("nan", "NaN").replace("inf", "Infinity")
+    return text
+
+
+def table_lines(run: Run, blocks: Iterable[CycleBlock]) -> Iterator[str]:
+    """The table of cycles, a block of lines as it comes, then the summary line."""
+    from labrig.analysis.steps import MODES
     from sim_backend.physics import critical_n, phi0_rad
 
     drive, p = run.drive, run.params
@@ -194,11 +221,9 @@ def table_lines(run: Run, cycles: Iterable[CycleResult]) -> Iterator[str]:
     )
     yield ""
     yield f"{'cycle':>5}  {'step µrad':>10}  {'overshoot µrad':>14}  {'loss µrad':>10}  mode"
-    for c in run.counted(cycles):
-        yield (
-            f"{c.index:>5}  {c.step_rad * 1e6:>10.2f}  {c.overshoot_rad * 1e6:>14.2f}  "
-            f"{c.loss_rad * 1e6:>10.2f}  {c.mode}"
-        )
+    for block in run.counted(blocks):
+        if len(block):
+            yield _rows(_TABLE_ROW, "\n", block, 1e6, MODES)
     summary = run.summary
     yield ""
     yield (

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
+from labrig.analysis.steps import CycleResult, StepStats
 from labrig.cli.main import main
+from labrig.simulation import simulate_cycles
+from labrig.waveforms import SawtoothDrive
 from sim_backend.physics import FrictionParams, phi0_rad, stick_shoot_step_rad
 
 PARAM_NAMES = {
@@ -102,6 +107,76 @@ def test_table_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "--cycles", "2"]) == 0
     out = capsys.readouterr().out
     assert "mean step" in out and "µrad" in out and "mode stick-slip-shoot" in out
+
+
+# 1.2 M samples: two blocks of cycles and a part (simulation.CHUNK_SAMPLES), with step losses
+LONG_RUN = [
+    "--waveform",
+    "sawtooth",
+    "--rise-fraction",
+    "0.99",
+    "--load-g",
+    "1.5",
+    "--cycles",
+    "600",
+]
+
+
+def long_run_cycles() -> list[CycleResult]:
+    return list(
+        simulate_cycles(FrictionParams(load_kg=1.5e-3), SawtoothDrive(100.0, 500.0, 0.99), 1e6, 600)
+    )
+
+
+def test_json_is_as_json_dumps_writes_it_over_blocks(capsys: pytest.CaptureFixture[str]) -> None:
+    """The rows, formatted a block at a time, are the text json.dumps(indent=2) gives the
+    object, and its numbers are the cycles of `simulate_cycles`."""
+    assert main(["simulate", "--json", *LONG_RUN]) == 0
+    text = capsys.readouterr().out
+    out = json.loads(text)
+    assert text == json.dumps(out, indent=2) + "\n"
+    want = long_run_cycles()
+    assert {c.mode for c in want} == {"stick-slip"} and want[5].loss_rad > 0
+    assert out["cycles"] == [
+        {"index": c.index, "step_rad": c.step_rad, "overshoot_rad": c.overshoot_rad,
+         "loss_rad": c.loss_rad, "mode": c.mode}
+        for c in want
+    ]  # fmt: skip
+    assert out["mean_step_rad"] == StepStats.of(want).mean_step_rad
+
+
+def test_table_rows_over_blocks(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", *LONG_RUN]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[3:-2] == [
+        f"{c.index:>5}  {c.step_rad * 1e6:>10.2f}  {c.overshoot_rad * 1e6:>14.2f}  "
+        f"{c.loss_rad * 1e6:>10.2f}  {c.mode}"
+        for c in long_run_cycles()
+    ]
+
+
+def test_json_spells_a_non_finite_number_as_json_dumps() -> None:
+    """The fused loop refuses a non-finite displacement, but a row's text does not rely on
+    it: NaN and ±Infinity, as json.dumps writes them."""
+    from labrig.cli.simulate_cmd import _json_rows
+    from labrig.simulation import CycleBlock
+
+    block = CycleBlock(
+        7,
+        np.zeros(2),
+        np.array([1e-4, math.nan]),
+        np.array([math.inf, 0.0]),
+        np.array([-math.inf, 2.5e-7]),
+        np.array([0, 3]),
+    )
+    rows = [
+        {"index": 7, "step_rad": 1e-4, "overshoot_rad": math.inf, "loss_rad": -math.inf,
+         "mode": "stick-shoot"},
+        {"index": 8, "step_rad": math.nan, "overshoot_rad": 0.0, "loss_rad": 2.5e-7,
+         "mode": "slip-slip"},
+    ]  # fmt: skip
+    want = json.dumps({"cycles": rows}, indent=2).splitlines()[2:-2]
+    assert _json_rows(block).splitlines() == want
 
 
 def test_reproduce_writes_figures_data_and_passes_all_findings(

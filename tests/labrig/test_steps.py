@@ -92,6 +92,21 @@ def test_running_statistics_agree_with_the_cycles_they_summarise() -> None:
     assert StepSummary.running(StepStats(), 500.0).mode == "none"
 
 
+def test_a_block_of_steps_adds_as_its_cycles_one_by_one() -> None:
+    """`StepStats.extended` (`labrig simulate`'s blocks) gives the numbers of `added` cycle
+    by cycle bit for bit, split anywhere; an empty block changes nothing."""
+    rng = np.random.default_rng(4)
+    steps = (1e-4 + 1e-6 * rng.standard_normal(500)).tolist()
+    cycles = [CycleResult(k, 0.0, s, 0.0, 0.0, MODES[k % 4]) for k, s in enumerate(steps)]
+    one_by_one = StepStats.of(cycles)
+    blocks = StepStats()
+    for a, b in ((0, 0), (0, 1), (1, 137), (137, 137), (137, 500)):
+        counts = np.bincount([k % 4 for k in range(a, b)], minlength=len(MODES))
+        blocks = blocks.extended(steps[a:b], counts)
+    assert blocks == one_by_one and blocks.mode_counts == (125, 125, 125, 125, 0)
+    assert StepStats().extended([], [0] * len(MODES)) == StepStats()
+
+
 def test_cycle_columns_round_trip() -> None:
     cycles = tuple(CycleResult(k, k * 2e-3, 1e-4 * k, 2e-5, 1e-6, MODES[k % 4]) for k in range(9))
     columns = cycle_rows(cycles)
