@@ -18,14 +18,45 @@ never by `import sim_backend`. Every function is compiled once and cached on dis
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from numba import njit, types
+from numba.core.caching import FunctionCache
+from numba.core.runtime import rtsys
 from numba.extending import overload
 
-_jit = njit(cache=True, nogil=True)
 _step = njit(cache=True, nogil=True, inline="always")  # inlined into the loops that call it
+
+
+class _CacheLoadedAsCompiled(FunctionCache):
+    """numba's disk cache, loaded without the refresh of numba's registries that numba does
+    before each load: that refresh imports numba's every implementation (scipy.linalg with
+    them) and took ~0.5 s of a 1 s `labrig simulate`, to load machine code that calls none of
+    them. The runtime it can call (NRT) is set up; a signature not in the cache is compiled
+    as numba always does, its compiler refreshing the registries itself. The loads run under
+    numba's compiler lock, so no compilation in another thread sees the refresh skipped."""
+
+    def load_overload(self, sig: Any, target_context: Any) -> Any:
+        rtsys.initialize(target_context)
+        target_context.refresh = _no_refresh  # shadows the method for this load only
+        try:
+            return super().load_overload(sig, target_context)
+        finally:
+            del target_context.refresh
+
+
+def _no_refresh() -> None:
+    pass
+
+
+def _jit(func: Callable[..., Any]) -> Any:
+    """njit(cache=True, nogil=True), its cache loaded as `_CacheLoadedAsCompiled` does."""
+    dispatcher: Any = njit(cache=True, nogil=True)(func)
+    dispatcher._cache = _CacheLoadedAsCompiled(func)
+    return dispatcher
+
 
 # --- per-sample steps ---------------------------------------------------------------------
 
