@@ -75,6 +75,7 @@ SETTLE_WINDOW_S = 0.01
 SETTLED_SHARE = 0.8  # settled: the window's mean this close (its noise is ~0.4 µrad)
 MIN_ORIGIN_SAMPLES = 20
 LEARN_SAMPLES = 200  # a segment still open (a hold, a park) feeds the learners from here
+EDGE_LEARN_SAMPLES = 50  # a re-centre's shift is learned from this many samples either side
 PARK_PRE_HOLD_S = 1e-3
 RECENTRE_LANDING_V = 10.0  # above the stroke's bottom, where a re-centre aims to land
 FINAL_MAX_V = 40.0  # fine ends at most here: a release from low volts drags little ...
@@ -122,7 +123,7 @@ class Positioner:
             if d in k.step_rad:
                 learner.seed(k.step_rad[d])
         self.stroke = StrokeLearner(k.stroke_rad_per_v or drive.stroke_rad_per_v)
-        self.drag = k.drag
+        self.drag, self.recentre = k.drag, k.recentre
         self.written = Written(0.0)
         self.segments: list[Segment] = []
         self._slip_starts: list[int] = []
@@ -151,6 +152,9 @@ class Positioner:
         self._park_queued = False
         self._park_edge_v = (0.0, 0.0)  # the release being read: from, to
         self._park_expected_rad = math.nan  # the angle before it, as the hold measured
+        # what this move's last release shifted the rotor beyond the drag's line: the next
+        # release, from about the same volts after the same kind of approach, will too
+        self._park_residual_rad = 0.0
         v_min, v_max = drive.spa_min_v, drive.spa_max_v
         self._v_lo, self._v_hi = v_min + STROKE_MARGIN_V, v_max - STROKE_MARGIN_V
 
@@ -296,7 +300,8 @@ class Positioner:
             self.cycles += op.spa_v.size // period
         elif op.slip == "edge":
             edge_v = (self.written.front_v, float(op.spa_v[-1]))
-            self._open_segment(at, "edge", guard_s=EDGE_GUARD_S, edge_v=edge_v)
+            cause = "release" if self.phase is MovePhase.PARK else "edge"
+            self._open_segment(at, cause, guard_s=EDGE_GUARD_S, edge_v=edge_v)
         self.written.add(op.spa_v)
         if op.slip or (op.spa_v.size > 1 and op.spa_v[0] != op.spa_v[-1]):
             guard = SCAN_GUARD_S if not op.slip else EDGE_GUARD_S
@@ -341,8 +346,11 @@ class Positioner:
         seg, stroke = self.segments[k], self.stroke.rad_per_v
         if seg.cause == "cycle":
             return self.steps[seg.direction].step_rad
-        if seg.cause == "edge":
-            dv = seg.edge_to_v - seg.edge_from_v
+        dv = seg.edge_to_v - seg.edge_from_v
+        if seg.cause == "edge":  # a re-centre: as such edges did, else as the releases
+            learned = self.recentre.predict_rad(dv)
+            return -stroke * dv + (self.drag.predict_rad(dv) if learned is None else learned)
+        if seg.cause == "release":
             return -stroke * dv + self.drag.predict_rad(dv)
         return 0.0
 
@@ -373,6 +381,8 @@ class Positioner:
             if not (seg.closed or seg.count >= LEARN_SAMPLES):
                 break  # in order: a chain's rests are fed as the cycles came
             self._learned_below = k + 1
+            if seg.cause == "edge":
+                self._learn_edge(k)
             if seg.count >= MIN_ORIGIN_SAMPLES:
                 stroke = self.stroke.rad_per_v
                 origin = seg.origin_rad(stroke, 1.0)[0]
@@ -382,6 +392,21 @@ class Positioner:
                         learner.break_chain()
                         self._fed[d] = chain
                     learner.rest(pos, origin + stroke * self.drive.rest_v(d))
+
+    def _learn_edge(self, k: int) -> None:
+        """The re-centring edge that opened segment ``k``: the origin's shift across it,
+        beyond −k·ΔV, from the newest samples before it to the earliest after it."""
+        before, after = self.segments[k - 1], self.segments[k]
+        if after.first is None or after.first[0].size < EDGE_LEARN_SAMPLES:
+            return
+        t, v, th = before.latest(ORIGIN_WINDOW_S)
+        if t.size < EDGE_LEARN_SAMPLES:
+            return
+        stroke = self.stroke.rad_per_v
+        _, v_after, th_after = after.first
+        shift = float(np.mean(th_after - stroke * v_after) - np.mean(th - stroke * v))
+        dv = after.edge_to_v - after.edge_from_v
+        self.recentre.edge(dv, shift + stroke * dv)
 
     # --- the phases ---------------------------------------------------------------------
 
@@ -490,7 +515,9 @@ class Positioner:
         self.parked = _window(t, th)
         self.park_attempts += 1
         from_v, to_v = self._park_edge_v
-        self.drag.edge(to_v - from_v, self.parked.angle_rad - self._park_expected_rad)
+        shift_rad = self.parked.angle_rad - self._park_expected_rad
+        self.drag.edge(to_v - from_v, shift_rad)
+        self._park_residual_rad = shift_rad - self.drag.predict_rad(to_v - from_v)
         self._park_from = None
         error = self.parked.angle_rad - self.target_rad
         if abs(error) <= self.spec.tolerance_rad:
@@ -529,6 +556,10 @@ class Positioner:
             if pending:
                 return  # wait: the first burst shows the step
             n = 0 if remaining < FINE_ONLY_STEPS * step else min(n, FIRST_BURST)
+        if n < 1 and pending and remaining >= step * (1 + u):
+            return  # only the pending cycles' uncertainty stops the next: wait for their
+            # measurement (fine would walk the SPA's stroke over the steps left, re-centring
+            # by an edge each ~150 µrad, each edge's slip unknown by a few µrad)
         if n < 1:  # within a step (as learned), or the first burst's measurement says so
             self._enter(MovePhase.FINE, self.written.count / drive.rate_hz)
             return
@@ -592,7 +623,11 @@ class Positioner:
         origin, _, _, _ = self._front(HOLD_WINDOW_S)
         assert self.target_rad is not None
         # where the rotor must be before the release, for the drag to put it on the target
-        aim = self.target_rad - self.drag.predict_rad(release_to - front)
+        # (a re-approach: the drag as the last release showed it, which one line fitted to
+        # every release moves little: with hysteresis a release's shift depends on the
+        # approach, and 5 releases in a row could miss the same way)
+        drag_rad = self.drag.predict_rad(release_to - front) + self._park_residual_rad
+        aim = self.target_rad - drag_rad
         pre_v = float(np.clip((aim - origin) / k, self._v_lo, self._v_hi))
         if abs(pre_v - front) * k > DEADBAND_SHARE * self.spec.tolerance_rad:
             self._queue(self._scan(front, pre_v))

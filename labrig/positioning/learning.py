@@ -122,9 +122,43 @@ class DragLearner:
 
 
 @dataclass
+class EdgeLearner:
+    """The origin's shift across a re-centring edge of the fine phase beyond −k·ΔV (its
+    drag, and with hysteresis the SPA's own departure from k·V across the edge), per sign
+    of the edge: the median shift per volt of the `NEAREST` edges seen whose |ΔV| is within
+    a factor `SPAN` of the one asked, times its |ΔV| — local, since the drag is not a line in
+    the volts (0 g: −0.13 µrad/V from 10 V, −0.08 from 30 V, −0.14 from 150 V), robust to an
+    edge whose approach left the SPA on another branch, and no shift for a small edge (a
+    line's intercept, given to every small re-centre, could miss the band the same way each
+    time). None where too few were seen: the caller falls back to the releases' drag."""
+
+    NEAREST, SPAN, AT_LEAST = 5, 2.0, 3
+    seen: dict[int, list[tuple[float, float]]] = field(
+        default_factory=lambda: {-1: [], 1: []}
+    )  # sign -> [(|ΔV|, shift rad)], the latest `KEEP`
+    KEEP = 64
+
+    def predict_rad(self, delta_v: float) -> float | None:
+        volts = abs(delta_v)
+        near = [(v, s) for v, s in self.seen[1 if delta_v > 0 else -1]
+                if volts / self.SPAN <= v <= volts * self.SPAN]  # fmt: skip
+        if volts < 0.1 or len(near) < self.AT_LEAST:
+            return None
+        near.sort(key=lambda p: abs(math.log(p[0] / volts)))
+        return float(np.median([s / v for v, s in near[: self.NEAREST]])) * volts
+
+    def edge(self, delta_v: float, shift_rad: float) -> None:
+        if abs(delta_v) >= 0.1 and math.isfinite(shift_rad):
+            seen = self.seen[1 if delta_v > 0 else -1]
+            seen.append((abs(delta_v), shift_rad))
+            del seen[: -self.KEEP]
+
+
+@dataclass
 class Knowledge:
     """What a rig's positioner has learned, to be carried from move to move."""
 
     step_rad: dict[int, float] = field(default_factory=dict)  # by direction ±1
     stroke_rad_per_v: float | None = None
-    drag: DragLearner = field(default_factory=DragLearner)
+    drag: DragLearner = field(default_factory=DragLearner)  # the releases (to 0 V)
+    recentre: EdgeLearner = field(default_factory=EdgeLearner)  # the fine phase's edges

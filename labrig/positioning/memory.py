@@ -25,7 +25,7 @@ from typing import Any
 
 from drivers.errors import ConfigError
 from labrig.config import RigConfig
-from labrig.positioning.learning import DragLearner, Knowledge
+from labrig.positioning.learning import DragLearner, EdgeLearner, Knowledge
 
 SUFFIX = ".positioner.json"
 VERSION = 1
@@ -54,13 +54,14 @@ def load(path: Path, key: str) -> Knowledge:
     try:
         steps = {int(d): float(v) for d, v in entry["step_rad"].items()}
         stroke = entry["stroke_rad_per_v"]
-        seen = {
-            int(sign): [(float(v), float(s)) for v, s in pairs]
-            for sign, pairs in entry["drag"].items()
-        }
-        if set(steps) - {1, -1} or set(seen) != {1, -1}:
+        seen, recentred = (
+            {int(sign): [(float(v), float(s)) for v, s in pairs] for sign, pairs in d.items()}
+            for d in (entry["drag"], entry.get("recentre", {"-1": [], "1": []}))
+        )  # a file from before the re-centres were learned has none
+        if set(steps) - {1, -1} or set(seen) != {1, -1} or set(recentred) != {1, -1}:
             raise ValueError
-        values = [*steps.values(), *(x for p in seen.values() for pair in p for x in pair)]
+        edges = [*seen.values(), *recentred.values()]
+        values = [*steps.values(), *(x for p in edges for pair in p for x in pair)]
         if stroke is not None:
             values.append(float(stroke))
         if not all(math.isfinite(v) for v in values):
@@ -71,6 +72,7 @@ def load(path: Path, key: str) -> Knowledge:
         step_rad=steps,
         stroke_rad_per_v=None if stroke is None else float(stroke),
         drag=DragLearner(seen),
+        recentre=EdgeLearner(recentred),
     )
 
 
@@ -85,6 +87,7 @@ def save(path: Path, key: str, knowledge: Knowledge) -> None:
         "step_rad": {str(d): v for d, v in knowledge.step_rad.items()},
         "stroke_rad_per_v": knowledge.stroke_rad_per_v,
         "drag": {str(s): p[-KEEP_RELEASES:] for s, p in knowledge.drag.seen.items()},
+        "recentre": {str(s): p for s, p in knowledge.recentre.seen.items()},
     }
     temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     temporary.write_text(

@@ -352,7 +352,10 @@ def test_a_second_move_starts_from_the_steps_the_first_learned(
     assert condition["step_rad"]["1"] == pytest.approx(first["learned_step_forward_rad"], rel=0.02)
     coarse = [next(p["end_s"] - p["start_s"] for p in s["phases"] if p["name"] == "coarse")
               for s in shown]  # fmt: skip
-    assert coarse[0] > 0.05 > coarse[1]  # ~10 cycles (20 ms) at once, no wait to learn
+    # the first: one cycle, a write-ahead (0.05 s) to learn the step, then bursts; the
+    # second: ~9 cycles (18 ms) at once, and at most one wait for their measurement (a step
+    # kept from before is trusted to 5 %: their worst case may stop the tenth)
+    assert coarse[0] > coarse[1] + 0.04
     assert second["learned_step_forward_rad"] == pytest.approx(
         first["learned_step_forward_rad"], rel=0.02
     )

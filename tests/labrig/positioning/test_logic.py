@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from labrig.positioning.drive import SCAN_SHARE, PositionerDrive, suited_n
-from labrig.positioning.learning import LEARNED_FLOOR, STEP_WINDOW_CYCLES, DragLearner, StepLearner
+from labrig.positioning.learning import (
+    LEARNED_FLOOR,
+    STEP_WINDOW_CYCLES,
+    DragLearner,
+    EdgeLearner,
+    StepLearner,
+)
 from labrig.waveforms import PowerDrive
 from sim_backend.physics import FrictionParams
 from sim_backend.physics.analytic import step_without_loss_rad
@@ -130,3 +136,20 @@ def test_a_velocity_limit_stretches_a_scan() -> None:
         np.pi * 150.0 * drive.stroke_rad_per_v / (2 * 2e-3), rel=1e-3
     )
     assert drive.scan(0.0, 150.0).size < 1000  # unlimited: the stick limit's pace
+
+
+def test_a_recentres_shift_is_learned_locally_in_its_volts() -> None:
+    """The paper bench at 0 g: a falling edge drags −1.3 µrad from 10 V, −11.1 from 100 V,
+    −21.2 from 150 V (docs/positioning.md): not a line. The fine phase's edges predict from
+    the edges seen at about their volts, and nothing for an edge unlike any seen."""
+    edges = EdgeLearner()
+    assert edges.predict_rad(-100.0) is None  # nothing seen: the caller falls back
+    for volts, shift in [(10.0, -1.3e-6), (100.0, -11.1e-6), (150.0, -21.2e-6)] * 3:
+        edges.edge(-volts * RNG.uniform(0.97, 1.03), shift)
+    assert edges.predict_rad(-100.0) == pytest.approx(-11.1e-6, rel=0.1)
+    assert edges.predict_rad(-150.0) == pytest.approx(-21.2e-6, rel=0.1)
+    assert edges.predict_rad(-10.0) == pytest.approx(-1.3e-6, rel=0.1)
+    assert edges.predict_rad(-2.0) is None  # below a factor 2 of any seen: no intercept
+    assert edges.predict_rad(+100.0) is None  # rising edges are learned apart
+    edges.edge(-100.0, +50e-6)  # one edge whose approach left the SPA on another branch
+    assert edges.predict_rad(-100.0) == pytest.approx(-11.1e-6, rel=0.1)

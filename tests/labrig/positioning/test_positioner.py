@@ -12,7 +12,8 @@ import pytest
 from drivers.errors import ConfigError
 from drivers.types import SampleBlock
 from labrig.engine import RunControl
-from labrig.positioning import MovePhase, MoveSpec, Positioner
+from labrig.positioning import Knowledge, MovePhase, MoveSpec, Positioner
+from labrig.positioning.learning import DragLearner
 from labrig.run_state import Paused, Resumed, RunStatus
 from tests.labrig.positioning.moves import move, sim_rig
 
@@ -123,6 +124,58 @@ def test_with_creep_and_hysteresis_it_still_holds_and_parks_within_tolerance() -
     out = done.positioner.outcome()
     assert done.result.status is RunStatus.COMPLETE, done.result.reason
     assert abs(out.held_error_rad) <= TOL and out.within_tolerance
+
+
+def test_coarse_leaves_fine_no_more_than_a_step_when_only_pending_cycles_stop_it() -> None:
+    """A step seeded from an earlier move is trusted to 5 %: after a first burst of 4
+    cycles of 196 µrad toward 5.15 steps, their worst case (4 × 5 %) stops a fifth,
+    though 1.15 steps are left. Fine would walk the SPA's stroke over it, re-centring by
+    an edge whose slip is unknown; coarse waits for the 4 cycles' measurement instead
+    and steps once more, so fine starts within a step of the target."""
+    step = 196.2e-6  # the paper bench at 0 g, n = 16, as learned
+    target = 5.15 * step
+    with sim_rig() as rig:
+        done = move(rig, MoveSpec(target, tolerance_rad=TOL), knowledge=Knowledge({1: step}))
+    out = done.positioner.outcome()
+    assert done.result.status is RunStatus.COMPLETE and out.within_tolerance
+    fine_s = next(p.start_s for p in out.phases if p.name == "fine")
+    at_rest = done.record.mean_angle(fine_s - 0.5e-3, fine_s)  # the last cycle's rest, 0 V
+    assert out.steps == 5 and target - at_rest < 0.5 * step
+
+
+def test_fine_learns_the_drag_of_its_own_re_centring_edges() -> None:
+    """A move of 5.65 steps ends coarse 0.65 step short and re-centres the SPA by a
+    falling edge of ~100 V, which drags the rotor −11.1 µrad on the paper bench at 0 g
+    (docs/positioning.md). The releases' line (from 6-40 V) extrapolated there says about
+    −6: each such move's first fine scan missed by ~5 µrad, a write-ahead's reaction. Moves
+    on one bench learn the re-centres' own drag, and the next settles within the budget."""
+    knowledge, step = Knowledge(), 196.2e-6
+    with sim_rig() as rig:
+        for n in range(1, 6):
+            target = n * 5.65 * step
+            done = move(rig, MoveSpec(target, tolerance_rad=TOL), knowledge=knowledge)
+            out = done.positioner.outcome()
+            assert done.result.status is RunStatus.COMPLETE and out.within_tolerance
+            done.positioner.remember()
+    learned = knowledge.recentre.predict_rad(-100.0)
+    assert learned == pytest.approx(-11.1e-6, abs=2e-6)
+    assert abs(knowledge.drag.predict_rad(-100.0) - learned) > 3e-6  # why it is learned
+    locate_s = out.phases[0].end_s
+    assert out.settle_s <= locate_s + 5.65 * step / (step * 500.0) + 0.15
+
+
+def test_a_release_that_missed_corrects_the_next_by_what_it_showed() -> None:
+    """A drag learned wrong (64 releases that said none, where at 1.5 g a release from
+    10-30 V drags the rotor back 3.4-6.4 µrad): the first park misses by that. One more
+    release in the line's fit moves it by a 65th, so five releases in a row missed the
+    same way (two such moves failed with creep and hysteresis); the re-approach now aims
+    by what the last release showed and parks within tolerance at the second."""
+    told_none = DragLearner({-1: [(v, 0.0) for v in np.linspace(6.0, 40.0, 64)], 1: []})
+    with sim_rig(load_kg=1.5e-3) as rig:
+        done = move(rig, MoveSpec(2e-3, tolerance_rad=TOL), knowledge=Knowledge(drag=told_none))
+    out = done.positioner.outcome()
+    assert done.result.status is RunStatus.COMPLETE, done.result.reason
+    assert out.within_tolerance and out.park_attempts == 2
 
 
 def test_a_target_beyond_the_soft_limits_is_refused_in_one_line() -> None:
