@@ -353,7 +353,8 @@ def fit(data: Sequence[RunData], base: FrictionParams, file: str) -> Identificat
     result, evaluations = _least_squares(names, base, data)
     values = np.exp(result.x)
     s2 = float(np.sum(result.fun**2)) / (len(data) - len(names))
-    cov_log = np.linalg.pinv(result.jac.T @ result.jac) * s2
+    jac = _spanning_jacobian(result.x, names, base, data)
+    cov_log = np.linalg.pinv(jac.T @ jac) * s2
     fitted = dict(zip(names, map(float, values), strict=True))
     return Identification(
         file=file,
@@ -366,6 +367,23 @@ def fit(data: Sequence[RunData], base: FrictionParams, file: str) -> Identificat
         sigma_rad=np.array([r.sigma_rad for r in data]),
         evaluations=evaluations,
     )
+
+
+def _spanning_jacobian(
+    log_x: np.ndarray, names: Sequence[str], base: FrictionParams, data: Sequence[RunData]
+) -> np.ndarray:
+    """The residuals' Jacobian at ``log_x`` by central differences of ±`DIFF_STEP`: across
+    stairs, as the fit's own steps. The polish's last Jacobian (steps of 1e-3) can fall on
+    one stair, where M_s has no slope, or across one edge, a cliff: on 8 runs through the
+    emulated drivers it put M_s's sigma at 0.00 % or 3-7 % for a value 1 % off."""
+    columns = []
+    for j in range(len(names)):
+        shift = np.zeros_like(log_x)
+        shift[j] = DIFF_STEP
+        up = residuals(log_x + shift, names, base, data)
+        down = residuals(log_x - shift, names, base, data)
+        columns.append((up - down) / (2 * DIFF_STEP))
+    return np.column_stack(columns)
 
 
 def _least_squares(
