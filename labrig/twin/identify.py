@@ -162,7 +162,7 @@ def read_runs(path: Path, numbers: Sequence[int] | None = None) -> tuple[list[Ru
         if not chosen:
             raise ConfigError(f"{path}: no runs to fit")
         config = rig_from_text(chosen[0].rig_config_toml, f"{path} run {chosen[0].number}")
-        base = rig_physics(config)
+        base = rig_physics(config, f"{path} run {chosen[0].number} rig config")
         # the bench's DAQ and amplifier, physics aside (they do not depend on it)
         bench = sim_bench(dataclasses.replace(config, faults=type(config.faults)()), base)
         data = []
@@ -182,19 +182,35 @@ def read_runs(path: Path, numbers: Sequence[int] | None = None) -> tuple[list[Ru
     return data, config
 
 
-def rig_physics(config: RigConfig) -> FrictionParams:
-    """The rig's values of everything the fit holds, and its starting point: the rig's preset
-    with its preset file's values (`sim.preset_physics`), never a simulated bench's own
-    [sim.physics] overrides (the truth a test hides); a real rig's motor section gives its
-    contact radius and stroke."""
+def rig_physics(config: RigConfig, where: str = "rig config") -> FrictionParams:
+    """The rig's values of everything the fit holds, and its starting point.
+
+    A simulated bench: its preset with its preset file's values (`sim.preset_physics`), never
+    the bench's own [sim.physics] overrides (its truth, which a test hides). A real rig: the
+    preset with its [sim.physics] (the bench's preload, load arm, resonance, ... as its user
+    states them; a preset file's values under them) and [motor]'s contact radius, which
+    [sim.physics] may repeat but not contradict (a one-line `ConfigError` naming both), and
+    [motor]'s stroke to start from unless [sim.physics] gives one (an identified preset's)."""
     from labrig.config.resolve import physics_params
 
-    params = physics_params(config.sim.preset, config.sim.preset_physics)
     if config.uses_sim:
-        return params
-    motor = config.motor
-    stroke_m = motor.stroke_m_per_v * params.stroke_ref_v
-    return params.with_values(radius_m=motor.contact_radius_m, stroke_m=stroke_m, load_arm_m=None)
+        return physics_params(config.sim.preset, config.sim.preset_physics)
+    own, radius_m = config.sim.physics, config.motor.contact_radius_m
+    try:
+        params = physics_params(config.sim.preset, own)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: sim.physics: {exc}") from None
+    if "radius_m" in own and not math.isclose(own["radius_m"], radius_m, rel_tol=1e-9):
+        raise ConfigError(
+            f"{where}: sim.physics.radius_m = {own['radius_m']:g} m contradicts "
+            f"motor.contact_radius_m = {radius_m:g} m: a real rig's contact radius is [motor]'s"
+        )
+    stroke_m = own.get("stroke_m", config.motor.stroke_m_per_v * params.stroke_ref_v)
+    return params.with_values(
+        radius_m=radius_m,
+        stroke_m=float(stroke_m),
+        load_arm_m=params.load_arm_m if "load_arm_m" in own else None,  # None: [motor]'s radius
+    )
 
 
 def _after_the_first(run: Run) -> np.ndarray:

@@ -310,10 +310,11 @@ def test_runs_without_cycles_and_files_without_runs_are_refused(
 
 
 def test_a_rigs_preset_file_is_what_it_holds(tmp_path: Path) -> None:
-    """A rig naming its preset file (the only way a real rig gives its preload, load arm and
-    resonance): the recording's rig copy has the file inlined into [sim.physics] with the
-    hidden truth, yet identify holds (and starts from) the file's values, not the paper's nor
-    the hidden ones."""
+    """A simulated rig naming its preset file (its only way to tell identify its preload, load
+    arm and resonance: its own [sim.physics] is the hidden truth; a real rig's [sim.physics]
+    is what its user states, test_identify_emulated): the recording's rig copy has the file
+    inlined into [sim.physics] with the hidden truth, yet identify holds (and starts from) the
+    file's values, not the paper's nor the hidden ones."""
     bench = {"preload_n": 0.08, "load_arm_m": 0.003, "spa_resonance_hz": 80e3}
     own = "".join(f"{k} = {v!r}\n" for k, v in bench.items())
     (tmp_path / "bench.toml").write_text("[sim.physics]\n" + own, encoding="utf-8")
