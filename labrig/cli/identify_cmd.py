@@ -137,8 +137,9 @@ def as_text(ident: Identification) -> str:
         f"static_friction {p.static_friction:.4g}, kinetic_friction {p.kinetic_friction:.4g}: "
         f"only with contacts {b.contacts}, preload_n {b.preload_n:g} N, radius_m {b.radius_m:g} m "
         "taken as known (friction enters only as torques)",
-        "not identified, held at the rig's values: preload_n, contacts, radius_m, load_arm_m, "
-        f"spa_resonance_hz ({b.spa_resonance_hz:g} Hz, assumed), spa_damping_ratio",
+        f"not identified, held at the rig's values: preload_n {b.preload_n:g} N, contacts "
+        f"{b.contacts}, radius_m {b.radius_m:g} m, load_arm_m {b.arm_m:g} m, spa_resonance_hz "
+        f"{b.spa_resonance_hz:g} Hz, spa_damping_ratio {b.spa_damping_ratio:g}",
         f"steps: rms residual {float((relative**2).mean() ** 0.5) * 100:.2f} % of the step, "
         f"largest {float(abs(relative).max()) * 100:.2f} % (run "
         f"{ident.runs[int(abs(relative).argmax())]}); chi2/dof {ident.chi2_per_dof:.2f}",

@@ -114,6 +114,14 @@ def test_the_load_arm_the_rig_states_is_held(
     assert min(abs(at_radius / measured - 1)[slipping]) > 0.10
 
 
+def test_identify_says_what_it_held(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fit = ",".join(map(str, _runs(recorded, 500.0)))
+    assert main(["identify", str(recorded), "--runs", fit]) == 0
+    held = capsys.readouterr().out.splitlines()
+    said = next(line for line in held if line.startswith("not identified, held"))
+    assert "preload_n 0.06 N" in said and "load_arm_m 0.0025 m" in said  # the rig's, stated
+
+
 def test_predicts_the_steps_of_drives_it_was_not_fitted_on(
     identified: ident.Identification, recorded: Path
 ) -> None:
