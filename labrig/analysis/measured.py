@@ -150,7 +150,8 @@ class MeasuredCycles:
         after = self._values_in((start_s + tm.rise_s, start_s + tm.period_s))
         if not (before.size and rest.size and after.size):
             return None
-        begin, end = float(before.mean()), float(rest.mean())
+        begin = float(before.mean())
+        end, rest_var = _mean_var(rest)
         width = max(1, min(after.size, round(SMOOTH_S / self._dt_s)))
         smooth = np.convolve(after, np.ones(width) / width, mode="valid")
         peak = float(smooth.max())
@@ -160,10 +161,10 @@ class MeasuredCycles:
         near = self._angle[max(0, at - 1) : at + 2]
         at_rise_end = float(near.mean())
         # a difference of smoothed values is real only above ~3 sigma of their noise
-        floor = 3.0 * float(rest.std()) / np.sqrt(width)
+        floor = 3.0 * float(np.sqrt(rest_var)) / np.sqrt(width)  # rest.std()
         loss = max(0.0, peak - end)
         lag = tm.phi0_rad - (at_rise_end - begin)
-        lag_var = float(rest.var()) * (1 / max(1, near.size) + 1 / before.size)
+        lag_var = rest_var * (1 / max(1, near.size) + 1 / before.size)
         lag_floor = max(LAG_FLOOR_SIGMAS * np.sqrt(lag_var), LAG_FLOOR_SHARE * tm.phi0_rad)
         if _drifts(rest):
             mode = "slip-slip"
@@ -237,5 +238,17 @@ def _drifts(rest: np.ndarray) -> bool:
     if half < 4:
         return False
     first, second = rest[:half], rest[half:]
-    sigma = np.sqrt(first.var() / first.size + second.var() / second.size)
-    return bool(abs(second.mean() - first.mean()) > 5.0 * max(sigma, 1e-15))
+    (first_mean, first_var), (second_mean, second_var) = _mean_var(first), _mean_var(second)
+    sigma = np.sqrt(first_var / first.size + second_var / second.size)
+    return bool(abs(second_mean - first_mean) > 5.0 * max(sigma, 1e-15))
+
+
+def _mean_var(x: np.ndarray) -> tuple[float, float]:
+    """``x.mean()`` and ``x.var()`` bit for bit as numpy computes them (numpy/_core/
+    _methods.py: the pairwise sum over the count; the sum of the squared deviations from that
+    mean over the count), in one pass of ufunc calls: per cycle, numpy's own went through its
+    Python wrappers five times, a third of the engine's analysis time on a simulated bench."""
+    count = x.size
+    mean = np.add.reduce(x) / count
+    deviation = x - mean
+    return float(mean), float(np.add.reduce(deviation * deviation) / count)
