@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -117,6 +116,8 @@ def describe(c: Candidate) -> str:
 def confirm(t: Tuned, args: argparse.Namespace, rig: Path | None) -> str:
     """The winner and the runner-up run on the rig as `labrig run` runs them (its preflight,
     recording and safe state), and their measured steady steps against the predicted."""
+    import tempfile  # here, not at the top: `labrig --help` would pay ~4 ms for it
+
     from drivers.errors import LabrigError
     from labrig.cli.main import EXIT_INTERRUPTED, main
     from labrig.recording import open as open_recording
