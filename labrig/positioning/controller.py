@@ -68,7 +68,12 @@ LOCATE_GUARD_S, LOCATE_WINDOW_S = 1e-3, 0.01
 CYCLE_GUARD_S = 0.3e-3  # past a cycle's rest_from: the rotor's shoot is over (≤ 0.25 ms)
 EDGE_GUARD_S = 0.5e-3  # past an edge: the drag's slide is over
 SCAN_GUARD_S = 0.2e-3  # past a scan: the SPA's resonance has settled
-ORIGIN_WINDOW_S = 0.02  # fine: the origin is read over the newest 20 ms (σ ≈ 0.26 µrad)
+ORIGIN_WINDOW_S = 0.02  # fine: the origin is read over the newest 20 ms (σ ≈ 0.26 µrad) ...
+# ... and over the newest 60 ms of samples taken within 1 V of the newest (σ ≈ 0.15 µrad): a
+# polish of a few tenths of a µrad moves the SPA < 1 V, and a stroke per volt wrong by the
+# 20 % of hysteresis after a reversal biases those by < 0.25 µrad; a 20 ms estimate's noise
+# alone made the loop chase itself (±1 µrad corrections, 60 ms apart)
+MIX_HISTORY_S, MIX_NEAR_V = 0.06, 1.0
 DEADBAND_SHARE, DEADBAND_SIGMAS = 0.3, 2.0  # corrections below these are not made
 HOLD_WINDOW_S = 0.05  # hold: over 50 ms, creep is slow
 SETTLE_WINDOW_S = 0.01
@@ -363,7 +368,9 @@ class Positioner:
         # at rest since the last change of volts, every sample since counts: the longer the
         # rotor is still, the less noise the loop has to see
         since_s = self._still_since / self.drive.rate_hz
-        origin, noise = self.segments[m].origin_rad(self.stroke.rad_per_v, window_s, since_s)
+        origin, noise = self.segments[m].origin_rad(
+            self.stroke.rad_per_v, window_s, since_s, history_s=MIX_HISTORY_S, near_v=MIX_NEAR_V
+        )
         pending, spread = 0, 0.0
         for k in range(m + 1, len(self.segments)):
             shift = self._shift_rad(k)

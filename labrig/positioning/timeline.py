@@ -11,6 +11,7 @@ the origin at the write front is the one measured plus the shifts of the pending
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -76,15 +77,24 @@ class Segment:
         return t[keep], v[keep], th[keep]
 
     def origin_rad(
-        self, stroke_rad_per_v: float, window_s: float, since_s: float = np.inf
+        self,
+        stroke_rad_per_v: float,
+        window_s: float,
+        since_s: float = np.inf,
+        *,
+        history_s: float = 0.0,
+        near_v: float = 0.0,
     ) -> tuple[float, float]:
-        """(the origin over the newest ``window_s``, or over every sample from ``since_s``
-        when they span longer, its standard error), rad."""
-        t, v, th = self.latest(window_s)
-        if t.size and since_s < t[0]:
-            t, v, th = self.samples()
-            keep = t >= since_s
-            v, th = v[keep], th[keep]
+        """(the origin over the newest ``window_s``, every sample from ``since_s``, and the
+        samples of the newest ``history_s`` taken within ``near_v`` of the newest sample's
+        volts; its standard error), rad."""
+        t, v, th = self.samples()
+        if not t.size:
+            return math.nan, 0.0
+        keep = (t >= t[-1] - window_s) | (t >= since_s)
+        if history_s > 0.0:
+            keep |= (t >= t[-1] - history_s) & (np.abs(v - v[-1]) <= near_v)
+        v, th = v[keep], th[keep]
         origin = th - stroke_rad_per_v * v
         spread = float(np.std(origin, ddof=1)) / np.sqrt(origin.size) if origin.size > 1 else 0.0
         return float(np.mean(origin)), spread

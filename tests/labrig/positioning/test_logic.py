@@ -15,6 +15,7 @@ from labrig.positioning.learning import (
     EdgeLearner,
     StepLearner,
 )
+from labrig.positioning.timeline import Segment
 from labrig.waveforms import PowerDrive
 from sim_backend.physics import FrictionParams
 from sim_backend.physics.analytic import step_without_loss_rad
@@ -153,3 +154,24 @@ def test_a_recentres_shift_is_learned_locally_in_its_volts() -> None:
     assert edges.predict_rad(+100.0) is None  # rising edges are learned apart
     edges.edge(-100.0, +50e-6)  # one edge whose approach left the SPA on another branch
     assert edges.predict_rad(-100.0) == pytest.approx(-11.1e-6, rel=0.1)
+
+
+def test_the_origin_is_read_over_the_recent_samples_near_the_volts_held() -> None:
+    """The fine loop's integral: the origin θ − k·V over the newest 20 ms, and over the
+    newest 60 ms of samples taken within 1 V of the newest (a polish moves the SPA less;
+    with 10 % hysteresis the stroke per volt is ~20 % off after a reversal, which biases a
+    sample 1 V away by < 0.25 µrad): here 5000 samples of 11.6 µrad, not 2000 (σ 0.16 µrad,
+    not 0.26, which made the loop chase its own noise). Samples after a larger change of volts
+    are left out (a k·ΔV wrong by 20 % of 8 V is 1.9 µrad)."""
+    k, rate = 1.17e-6, 1e5
+    seg = Segment(0, 0, "edge")
+    t = np.arange(12_000) / rate
+    volts = np.where(t < 0.07, 12.0, np.where(t < 0.08, 20.0, 20.6))  # a re-centre, a polish
+    true_origin = -1.98e-3
+    theta = true_origin + k * volts + RNG.normal(0.0, 11.6e-6, t.size)
+    theta[t < 0.07] += 1.9e-6  # the SPA's k·ΔV wrong across the 8 V change
+    seg.add(t, volts, theta)
+    origin, sigma = seg.origin_rad(k, 0.02, history_s=0.06, near_v=1.0)
+    assert sigma == pytest.approx(11.6e-6 / np.sqrt(5000), rel=0.05)  # 10 ms at 12 V out
+    assert origin == pytest.approx(true_origin, abs=4 * sigma)
+    assert seg.origin_rad(k, 0.02)[1] == pytest.approx(11.6e-6 / np.sqrt(2000), rel=0.05)
