@@ -4,7 +4,9 @@ kernels)") and fused interleaved in one run. The staged loops are today's `Rotor
 `SpaResponse` and device stages, which the fusion rewrote onto the same inlined kernels: the
 ratios are fused vs staged on those kernels, not vs the code before the fusion.
 
-Run: .venv/bin/python bench/bench_simulate.py [--runs N]
+Run: .venv/bin/python bench/bench_simulate.py [--runs N] [--command-only] [--tree DIR]
+(--tree: time the `labrig simulate` command of another checkout, e.g. an older commit's
+`git archive`, for a before/after; its numba cache is warmed first.)
 Prints figures only (medians of N runs, wall and CPU time: CPU time is what a loaded
 machine does not inflate); nothing here asserts on time.
 """
@@ -43,6 +45,9 @@ DRIVE = PowerDrive(100.0, 500.0, 16, 1e-3, 20e-6)  # Fig. 10's best n at 0 g
 CYCLES = round(DRIVE_S * DRIVE.frequency_hz)
 CHAIN_S = 1.0  # of drive through the devices per timed run
 BLOCK = 10_000  # samples per Rotor.advance, as the bench's 10 ms reads
+STARTUP_S = 2e-3  # of drive: one cycle, the command's start-up
+# (s of drive, --json) of the command end to end
+COMMAND_CASES = [(d, j) for d in (STARTUP_S, DRIVE_S, 100.0, 800.0) for j in (False, True)]
 STAGED = "staged (same kernels): one stage each"  # not the code before the fusion
 
 
@@ -127,19 +132,19 @@ _COMMAND = (
 )
 
 
-def command(cycles: int) -> tuple[float, float, float]:
-    """`labrig simulate --n 16 --cycles N` in a fresh process, its table to /dev/null: (wall
-    s, CPU s, peak RSS MiB); start-up and numba's cache load included."""
+def command(cycles: int, as_json: bool, tree: Path = ROOT) -> tuple[float, float, float]:
+    """`labrig simulate --n 16 --cycles N [--json]` in a fresh process, its output to
+    /dev/null: (wall s, CPU s, peak RSS MiB); start-up and numba's cache load included."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    args = ["simulate", "--n", "16", "--cycles", str(cycles)]
+    args = ["simulate", "--n", "16", "--cycles", str(cycles), *(["--json"] if as_json else [])]
     done = subprocess.run(
         [sys.executable, "-c", _COMMAND, *args],
         check=True,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
-        cwd=ROOT,
+        cwd=tree,  # `python -c` imports labrig from there
     )
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -154,7 +159,16 @@ def median_pair(pairs: Sequence[tuple[float, ...]], i: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
-    runs = parser.parse_args().runs
+    parser.add_argument("--command-only", action="store_true", help="only the command's figures")
+    parser.add_argument("--tree", type=Path, default=ROOT, help="the checkout whose command")
+    args = parser.parse_args()
+    runs = args.runs
+    if args.command_only:
+        command(1, False, args.tree)  # its numba cache warm
+        print(f"load before: {os.getloadavg()[0]:.1f} (1 min), {os.cpu_count()} logical CPUs")
+        print_commands(time_commands(runs, args.tree))
+        print(f"load after: {os.getloadavg()[0]:.1f} (1 min)")
+        return
     params = PRESETS["paper"]
     cases: dict[str, Callable[[], object]] = {
         STAGED: staged_simulate,
@@ -178,7 +192,7 @@ def main() -> None:
         for is_fused in (False, True):
             chain[is_fused].append(device_chain(is_fused))
         bare.append(bare_integrator())
-    commands = {n: [command(n) for _ in range(max(3, runs // 2))] for n in (CYCLES, 10 * CYCLES)}
+    commands = time_commands(max(3, runs // 2), ROOT)
     print(f"load after: {os.getloadavg()[0]:.1f} (1 min)")
 
     print(
@@ -208,15 +222,52 @@ def main() -> None:
         f"  bare integrator (Rotor.advance):     {rotor[0]:6.1f} / {rotor[1]:6.1f}  "
         f"(the fused chain costs x{fused[0] / rotor[0]:.1f} / x{fused[1] / rotor[1]:.1f} of it)"
     )
-    print("\n`labrig simulate --n 16 --cycles N` in a fresh process (start-up included):")
-    for n, results in commands.items():
+    print_commands(commands)
+
+
+Timings = dict[tuple[float, bool], list[tuple[float, float, float]]]
+
+
+def time_commands(runs: int, tree: Path) -> Timings:
+    """`command` for each of `COMMAND_CASES`, ``runs`` rounds, interleaved."""
+    commands: Timings = {case: [] for case in COMMAND_CASES}
+    for _ in range(runs):
+        for drive_s, as_json in COMMAND_CASES:
+            cycles = round(drive_s * DRIVE.frequency_hz)
+            commands[drive_s, as_json].append(command(cycles, as_json, tree))
+    return commands
+
+
+def print_commands(commands: Timings) -> None:
+    """The command end to end, and where it passes 100x real time: its start-up (the run of
+    one cycle) plus the cost per second of drive of the longest run, in CPU time."""
+    repeats = len(next(iter(commands.values())))
+    print(
+        "\nlabrig simulate command end to end: `labrig simulate --n 16 --cycles N [--json]` in "
+        f"a fresh process, output to /dev/null, start-up included, median of {repeats}:"
+    )
+    for (drive_s, as_json), results in commands.items():
         wall, cpu = median_pair(results, 0), median_pair(results, 1)
-        drive_s = n / DRIVE.frequency_hz
+        cycles = round(drive_s * DRIVE.frequency_hz)
         peak = max(r[2] for r in results)
         print(
-            f"  {n:6} cycles ({drive_s:4g} s of drive): wall {wall:5.2f} s = "
-            f"{drive_s / wall:6.1f}x real time, CPU {cpu:5.2f} s = {drive_s / cpu:6.1f}x; "
-            f"peak RSS {peak:.0f} MiB"
+            f"  {drive_s:5g} s of drive ({cycles:6} cycles), {'--json' if as_json else 'table '}: "
+            f"wall {wall:5.2f} s = {drive_s / wall:6.1f}x real time, CPU {cpu:5.2f} s = "
+            f"{drive_s / cpu:6.1f}x; peak RSS {peak:.0f} MiB"
+        )
+    longest = max(drive_s for drive_s, _ in commands)
+    for as_json in (False, True):
+        start_s = median_pair(commands[STARTUP_S, as_json], 1)
+        per_s = (median_pair(commands[longest, as_json], 1) - start_s) / (longest - STARTUP_S)
+        passes = (
+            f"passes 100x real time from {start_s / (0.01 - per_s):.0f} s of drive"
+            if per_s < 0.01
+            else "never passes 100x real time"
+        )
+        print(
+            f"  {'--json' if as_json else 'table '}: CPU start-up {start_s:.2f} s + "
+            f"{per_s * 1e3:.2f} ms per s of drive ({1 / per_s:.0f}x real time after start-up): "
+            f"{passes}"
         )
 
 
