@@ -337,50 +337,57 @@ def spa_rotor(
     v0 = (x1 - x2) * k_v
     n_src = volts.shape[0]
     rows = 0
-    for j in range(count):
-        x0, s1, s2 = spa_sample(
-            volts[src], spa_faults, filter_on, b0, b1, b2, a1, a2, m_per_v, s1, s2
-        )
-        src += 1
-        if src == n_src:
-            src = 0
-        if not abs(x0) < math.inf:
-            return src, rows, j
+    j = 0
+    while j < count:  # a stretch of the cycle at a time: the lag, the rise, or after it
         if pos == 0:
             c_start = direction * theta
             c_any = 0.0
-        v1 = (x0 - x1) * k_v
-        theta, omega, d, _, _ = rotor_step(
-            theta, omega, d, v0, v1, 0.5 * (x0 - x2) * inv_r,
-            dt, inv_dt, half_dt2, eps_load, eps_static, eps_kinetic,
-        )  # fmt: skip
-        x2 = x1
-        x1 = x0
-        v0 = v1
-        if keep:
-            angle_out[j] = theta
-            vel_out[j] = omega
-            stuck_out[j] = d == 0
-        if pos >= 0:
-            along = direction * theta
-            if d == 0:
+        end = 0 if pos < 0 else rise if pos < rise else period  # of the stretch, in pos
+        stretch = min(end - pos, count - j, last - i + 1)  # it ends at the run's last sample
+        tracked, after_rise = pos >= 0, pos >= rise
+        for k in range(j, j + stretch):
+            x0, s1, s2 = spa_sample(
+                volts[src], spa_faults, filter_on, b0, b1, b2, a1, a2, m_per_v, s1, s2
+            )
+            src += 1
+            if src == n_src:
+                src = 0
+            if not abs(x0) < math.inf:
+                return src, rows, k
+            v1 = (x0 - x1) * k_v
+            theta, omega, d, _, _ = rotor_step(
+                theta, omega, d, v0, v1, 0.5 * (x0 - x2) * inv_r,
+                dt, inv_dt, half_dt2, eps_load, eps_static, eps_kinetic,
+            )  # fmt: skip
+            x2 = x1
+            x1 = x0
+            v0 = v1
+            if keep:
+                angle_out[k] = theta
+                vel_out[k] = omega
+                stuck_out[k] = d == 0
+            if tracked and d == 0:
                 c_any = 1.0
-            if pos == rise - 1:
-                c_rise = along
-                c_peak = along
-                c_srise = 1.0 if d == 0 else 0.0
-            elif pos >= rise and along > c_peak:
-                c_peak = along
-            if pos == period - 1 or i == last:
-                cycles_out[rows, 0] = along - c_start
-                cycles_out[rows, 1] = c_peak - c_rise
-                cycles_out[rows, 2] = c_peak - along
-                cycles_out[rows, 3] = c_any
-                cycles_out[rows, 4] = c_srise
-                rows += 1
-                pos = -1
-        pos += 1
-        i += 1
+            if after_rise:
+                along = direction * theta
+                if along > c_peak:
+                    c_peak = along
+        j += stretch
+        i += stretch
+        pos += stretch  # the place of the next sample; the stretch's last was pos - 1
+        along = direction * theta
+        if pos == rise:
+            c_rise = along
+            c_peak = along
+            c_srise = 1.0 if d == 0 else 0.0
+        if pos > 0 and (pos == period or i == last + 1):
+            cycles_out[rows, 0] = along - c_start
+            cycles_out[rows, 1] = c_peak - c_rise
+            cycles_out[rows, 2] = c_peak - along
+            cycles_out[rows, 3] = c_any
+            cycles_out[rows, 4] = c_srise
+            rows += 1
+            pos = 0
     state[0], state[1], state[2], state[3], state[4] = theta, omega, d, x1, x2
     spa_state[0], spa_state[1] = s1, s2
     cyc[0], cyc[1], cyc[2], cyc[3], cyc[4], cyc[5], cyc[6] = (
