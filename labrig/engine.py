@@ -74,6 +74,16 @@ class RunControl:
         self.abort_reason = ""
         self.abort_by = EndedBy.OPERATOR  # the path that asked first (when `aborted`)
         self._first = threading.Lock()  # a signal and the watchdog may ask at once
+        self._followers: list[RunControl] = []
+
+    def follower(self) -> RunControl:
+        """A control for a session that follows this one's (a move's read of where the rotor
+        rests): every abort asked of this control from now on asks it too, so the Stop that
+        ended the first session leaves it running and the next one stops it."""
+        follower = RunControl()
+        # no lock: a signal handler (an abort) may run in the middle of this, on this thread
+        self._followers.append(follower)  # atomic; `abort` asks those appended before it
+        return follower
 
     def pause(self) -> None:
         self._paused.set()
@@ -89,6 +99,9 @@ class RunControl:
             if not self._aborted.is_set():
                 self.abort_reason, self.abort_by = reason, by
                 self._aborted.set()
+            followers = list(self._followers)
+        for follower in followers:
+            follower.abort(reason, by)
 
     @property
     def paused(self) -> bool:

@@ -210,7 +210,7 @@ class Move:
             velocity_rad_s=spec.velocity_rad_s,
         )
 
-        def record() -> MoveRecordValues | None:
+        def record(point: PointResult) -> MoveRecordValues | None:  # aborted or not
             return move_record(self.made[-1].outcome()) if self.made else None
 
         self.out.parent.mkdir(parents=True, exist_ok=True)
@@ -224,8 +224,18 @@ class Move:
         # device fault: nothing more is run on that bench
         trusted = end is not None and end.ended_by not in (EndedBy.WATCHDOG, EndedBy.DEVICE_FAULT)
         if self.made and stopped_short and end is not None and end.safe.at_zero and trusted:
-            self._read_rest(rig, setup)
+            self._read_rest(rig, control, setup)
         return engine
+
+    def _warn(self, text: str) -> None:
+        """A warning about the move, to its listeners as a `Notice` (the GUI's log), or on
+        stderr with none (the command line)."""
+        from labrig.run_state import Notice
+
+        for listener in self.listeners:
+            listener.event(Notice(text, warning=True))
+        if not self.listeners:
+            _say(f"labrig: warning: {text}", sys.stderr)
 
     def _keep_learned(self) -> None:
         """What the move learned, kept for the next command's (`positioning.memory`)."""
@@ -237,7 +247,7 @@ class Move:
             return
         failed = keep_learned(positioner)
         if failed:
-            _say(f"labrig: warning: {failed}", sys.stderr)
+            self._warn(failed)
 
     def _recorded(
         self,
@@ -246,10 +256,10 @@ class Move:
         what: str,
         source: Callable[[PointPlan], DriveSource],
         setup: MoveSetup,
-        record: Callable[[], MoveRecordValues | None],
+        record: Callable[[PointResult], MoveRecordValues | None],
         energise: bool = True,
     ) -> tuple[Engine, str]:
-        """One engine session from ``source``, recorded in ``out`` with ``record()``'s
+        """One engine session from ``source``, recorded in ``out`` with ``record``'s
         values in its positioner; the engine and the run's place in the file. ``energise``
         False: the amplifier stays disabled (a read at 0 V), and the drive recorded is the
         plan's; True: the drive recorded is the one the positioner sends (its n)."""
@@ -280,21 +290,27 @@ class Move:
         recorder = recording.recorder
         return engine, f"{recorder.session}/{run_name(1)}" if recorder is not None else ""
 
-    def _read_rest(self, rig: Rig, setup: MoveSetup) -> None:
+    def _read_rest(self, rig: Rig, control: RunControl, setup: MoveSetup) -> None:
         """Where the rotor rests after the release: `labrig where`'s read (the outputs held
-        at 0 V, under its own control: the move's abort is done), its angle the positioner
-        value of a run whose one phase is "rest". What fails here is said, never the move's
-        verdict."""
-        from labrig.engine import RunControl
+        at 0 V), its angle the positioner value of a run whose one phase is "rest". It runs
+        under a follower of the move's ``control``: the abort that ended the move is done,
+        the next one (Stop, Esc or Ctrl-C again, the window closed) ends the read. What
+        fails here, or is not read, is said (`_warn`), never the move's verdict."""
         from labrig.recording.spec import MoveResult
+        from labrig.run_state import RunStatus
         from labrig.where import AngleReference, HoldAndRead
 
         reader = HoldAndRead(AngleReference.of(rig.config))
+        unread = ""  # why the read's samples give no angle
 
-        def record() -> MoveRecordValues | None:
+        def record(point: PointResult) -> MoveRecordValues | None:
+            nonlocal unread
+            if point.status is not RunStatus.COMPLETE:  # its window not read whole
+                return None
             try:
                 r = reader.reading()
-            except LabrigError:
+            except LabrigError as exc:
+                unread = one_line(exc)
                 return None
             self.rest = r
             result = MoveResult(r.angle_rad, r.uncertainty_rad, r.from_s, r.to_s, math.nan, 0)
@@ -302,14 +318,19 @@ class Move:
 
         what = f"{self.what} (where the rotor rests after it)"
         try:
-            _, run = self._recorded(
-                rig, RunControl(), what, lambda _: reader, setup, record, energise=False
+            engine, run = self._recorded(
+                rig, control.follower(), what, lambda _: reader, setup, record, energise=False
             )
         except LabrigError as exc:
-            _say(f"labrig: warning: where the rotor rests: not read: {one_line(exc)}", sys.stderr)
+            self._warn(f"where the rotor rests: not read: {one_line(exc)}")
             return
         if self.rest is not None:
             self.rest_run = run
+            return
+        end = engine.end
+        if end is not None and end.status is not RunStatus.COMPLETE:  # its end says why
+            unread = end.reason or str(end.status)
+        self._warn(f"where the rotor rests: not read: {unread or 'no angle'}")
 
     def target_rad(self) -> float:
         outcome = self.made[-1].outcome() if self.made else None
@@ -350,7 +371,7 @@ MoveRecordValues = tuple[float, list[tuple[str, float, float]], "MoveResult"]
 
 
 def _move_record(
-    recording: RecordingListener, record: Callable[[], MoveRecordValues | None]
+    recording: RecordingListener, record: Callable[[PointResult], MoveRecordValues | None]
 ) -> RunListener:
     """A listener that writes a move's record (format 2.1, NXpositioner) as its run ends,
     before the recorder (next in the engine's list) writes how the run ended."""
@@ -358,7 +379,7 @@ def _move_record(
 
     class MoveRecord(RunListener):
         def point_finished(self, result: PointResult) -> None:
-            values = record()
+            values = record(result)
             if values is not None:
                 recording.record_move(*values)
 

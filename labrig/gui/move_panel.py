@@ -117,6 +117,7 @@ class MoveSignals(QObject):
     phase = Signal(object)  # PhaseEntered
     errors = Signal(object)  # ErrorChunk
     run_event = Signal(object)  # RunEvent (safe state reached, notices)
+    resting = Signal()  # the move's session is over: where the rotor rests is being read
     finished = Signal(object)  # MoveDone | WhereDone
 
 
@@ -141,6 +142,8 @@ class MoveWatcher(RunListener):
     def session_started(self, plans: Any, rig: Rig) -> None:
         self.sessions += 1
         self._gain_v_per_v = rig.config.amplifier.gain_v_per_v
+        if self.sessions == 2:
+            self.signals.resting.emit()
 
     def drive_written(self, samples_daq_v: np.ndarray) -> None:
         if self.sessions == 1 and samples_daq_v.size:
@@ -213,6 +216,7 @@ class _Worker:
 
     def __init__(self, task: Callable[[], Any]) -> None:
         self.control = RunControl()
+        self.resting = False  # a move's read of where the rotor rests is under way
         self._thread = threading.Thread(target=task, name="labrig-move", daemon=True)
 
     def start(self) -> None:
@@ -320,6 +324,7 @@ class MovePanel(QWidget):
         self.signals.phase.connect(self._phase)
         self.signals.errors.connect(self._errors)
         self.signals.run_event.connect(self._event)
+        self.signals.resting.connect(self._resting)
         self.signals.finished.connect(self._finished)
         self.go_button.clicked.connect(self.go)
         self.stop_button.clicked.connect(lambda: self.stop("aborted by the operator (Stop)"))
@@ -500,9 +505,16 @@ class MovePanel(QWidget):
         return True
 
     def stop(self, reason: str = "aborted by the operator", by: EndedBy = EndedBy.OPERATOR) -> None:
-        """Abort the move (or the read): the engine ramps to 0 V and disables the amplifier."""
-        if self.worker is not None:
-            self.worker.control.abort(reason, by)
+        """Abort the move (or the read): the engine ramps to 0 V and disables the amplifier.
+        The read of where the rotor rests after a move that stopped short follows the
+        move's abort; a Stop during that read ends it (`Move._read_rest`)."""
+        if self.worker is None:
+            return
+        self.worker.control.abort(reason, by)
+        if self.worker.resting:
+            self.logged.emit("stopping the read of where the rotor rests (at 0 V)")
+            self._say("stopping: where the rotor rests is not read")
+        else:
             self.logged.emit("stopping the move: ramping to 0 V")
             self._say("stopping: ramping to 0 V")
 
@@ -516,6 +528,11 @@ class MovePanel(QWidget):
         worker.start()
 
     # --- what comes from the engine ---------------------------------------------------------
+
+    def _resting(self) -> None:
+        if self.worker is not None:
+            self.worker.resting = True
+            self._say("reading where the rotor rests after the release (Stop skips it)")
 
     def _start_plots(self, tolerance_rad: float) -> None:
         self._t, self._e = [], []

@@ -32,7 +32,7 @@ from labrig.plan import PointPlan
 from labrig.positioning import memory
 from labrig.positioning.move import AngleWindow, MoveOutcome, MoveSpec, PhaseSpan
 from labrig.rig import Rig
-from labrig.where import AngleReference, mean_angle
+from labrig.where import AngleReference, HoldAndRead, mean_angle
 from sim_backend.devices.amplifier import SimAmplifier
 
 PARK_GUARD_S, PARK_WINDOW_S = 0.005, 0.025
@@ -279,6 +279,68 @@ def test_a_move_interrupted_mid_way_ends_at_the_safe_state_and_says_so(
         assert (after.kind, after.status) == ("move", "complete")
         assert after.move is not None and after.move.value_rad == rest["angle_rad"]
         assert [p.name for p in after.move.phases] == ["rest"]
+
+
+def test_a_second_ctrl_c_ends_the_read_of_where_the_rotor_rests(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The first Ctrl-C ends the move, and the read of where the rotor rests follows it; a
+    Ctrl-C during that read (at its first sensor block) ends it at 0 V: the file records it
+    aborted by Ctrl-C with no angle, stderr says the rest was not read, in the command's
+    "labrig: warning:" form, and the exit is the move's (1, aborted)."""
+
+    class Interrupted(StepsThenPark):
+        cycles = 50
+
+        def measured(self, block: SampleBlock, stream: StreamTime) -> None:
+            if self.blocks and self.blocks[-1].t0_s < 0.007 <= block.t0_s:
+                os.kill(os.getpid(), signal.SIGINT)  # the first Ctrl-C: the move's
+            super().measured(block, stream)
+
+    measured = HoldAndRead.measured
+    reads: list[SampleBlock] = []
+
+    def interrupted_read(self: HoldAndRead, block: SampleBlock, stream: StreamTime) -> None:
+        if not reads:
+            os.kill(os.getpid(), signal.SIGINT)  # the second: the read's
+        reads.append(block)
+        measured(self, block, stream)
+
+    monkeypatch.setattr(move_cmd, "POSITIONER_SOURCE", standing_in(Interrupted, []))
+    monkeypatch.setattr(HoldAndRead, "measured", interrupted_read)
+    out = tmp_path / "move.h5"
+    argv = ["move", "--to", "2e-3", "--rig", str(rig_file(tmp_path)), "--out", str(out)]
+    code = main([*argv, "--json"])
+    captured = capsys.readouterr()
+    assert code == 1, captured.err
+    err = captured.err.splitlines()
+    assert err[-1] == "outputs at 0 V, amplifier disabled"
+    assert "labrig: warning: where the rotor rests: not read: interrupted (Ctrl-C)" in err
+    shown = json.loads(captured.out)
+    assert (shown["end_state"], shown["ended_by"]) == ("aborted", "ctrl-c")
+    assert shown["rest"] is None
+    assert len(reads) == 1  # ended at the block the Ctrl-C came in, not after its window
+    with labrig.recording.open(out) as recording:
+        after = recording.run(2)
+        assert (after.status, after.ended_by) == ("aborted", "ctrl-c")
+        assert after.move is not None and math.isnan(after.move.value_rad)
+
+
+def test_what_a_move_could_not_keep_is_said_on_stderr(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The real controller; `motor.positioner_state_file` in a folder that does not exist:
+    the move completes (exit 0) and one warning line says what was not kept."""
+    rig = rig_file(tmp_path)
+    kept = tmp_path / "no such folder" / "learned.json"
+    with rig.open("a", encoding="utf-8") as f:
+        f.write(f'[motor]\npositioner_state_file = "{kept.as_posix()}"\n')
+    argv = ["move", "--to", "1e-3", "--rig", str(rig), "--out", str(tmp_path / "m.h5")]
+    code = main(argv)
+    err = capsys.readouterr().err.splitlines()
+    assert code == 0, err
+    (said,) = [line for line in err if "not kept" in line]
+    assert said.startswith(f"labrig: warning: {kept}: what the move learned was not kept: ")
 
 
 def test_a_sequence_positions_measures_and_returns(

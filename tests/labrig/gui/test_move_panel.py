@@ -24,11 +24,14 @@ from pytestqt.qtbot import QtBot
 
 import labrig.gui.move_panel
 import labrig.recording
+from drivers.types import SampleBlock
+from labrig.drive_source import StreamTime
 from labrig.gui.move_panel import MoveDone, MovePanel, PhaseEntered, WhereDone
 from labrig.gui.rig_panel import Output
 from labrig.gui.window import MainWindow
 from labrig.positioning.move import MovePhase
 from labrig.run_state import EndedBy, RunStatus
+from labrig.where import WHERE_SETTLE_S, WHERE_WINDOW_S, HoldAndRead
 from sim_backend.devices.amplifier import SimAmplifier
 from sim_backend.devices.daq import SimAnalogOutput
 
@@ -336,3 +339,115 @@ def test_a_move_whose_result_cannot_be_built_still_ends_and_the_window_closes(
     assert done.end.safe.at_zero
     assert not panel.busy and not window.running
     assert not window.session.connected  # the rig released
+
+
+def log_of(window: MainWindow) -> str:
+    return window.sequence_panel.log_view.toPlainText()
+
+
+def test_a_stop_during_the_read_of_where_the_rotor_rests_ends_that_read_at_0_v(
+    qtbot: QtBot, panel: MovePanel, outputs: dict[str, int], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The first Stop ends the move, and the read of where the rotor rests follows it (it is
+    what tells the user where the rotor is); a Stop during that read ends it at 0 V, before
+    its window is read: the file records the read aborted by the operator, the log says the
+    rest was not read. The engine's thread is held in the move's coarse phase, then at the
+    read's first sensor block, until the GUI has asked: both Stops come where they are meant
+    to whatever the machine's speed."""
+    window = window_of(panel)
+    asked, resting, asked_again = threading.Event(), threading.Event(), threading.Event()
+
+    def hold_in_coarse(entered: PhaseEntered) -> None:  # on the engine's thread
+        if entered.phase is MovePhase.COARSE:
+            asked.wait(RUN_TIMEOUT_MS / 1000)
+
+    measured = HoldAndRead.measured
+
+    def hold_in_the_read(self: HoldAndRead, block: SampleBlock, stream: StreamTime) -> None:
+        if not resting.is_set():  # on the engine's thread: the read's first block
+            resting.set()
+            asked_again.wait(RUN_TIMEOUT_MS / 1000)
+        measured(self, block, stream)
+
+    monkeypatch.setattr(HoldAndRead, "measured", hold_in_the_read)
+    panel.signals.phase.connect(hold_in_coarse, Qt.ConnectionType.DirectConnection)
+    type_into(qtbot, panel.target, "20")
+    with qtbot.waitSignal(panel.done, timeout=RUN_TIMEOUT_MS) as blocker:
+        click(qtbot, panel.go_button)
+        qtbot.waitUntil(lambda: panel.phase_label.text() == "coarse", timeout=RUN_TIMEOUT_MS)
+        qtbot.keyClick(window, Qt.Key.Key_Escape)  # the first: the move's
+        asked.set()
+        qtbot.waitUntil(resting.is_set, timeout=RUN_TIMEOUT_MS)
+        assert panel.busy and panel.stop_button.isEnabled()
+        click(qtbot, panel.stop_button)  # the second: the read's
+        asked_again.set()
+    done = blocker.args[0]
+    assert isinstance(done, MoveDone) and done.end is not None and done.shown is not None
+    assert (done.end.status, done.end.ended_by) == (RunStatus.ABORTED, EndedBy.OPERATOR)
+    assert done.shown["rest"] is None  # not read: no angle is given for it
+    assert done.shown["safe_state"]["at_zero"]
+    assert window.rig_panel.output_state is Output.SAFE
+    assert outputs["enable"] == 1  # the read never energised the amplifier
+    log = log_of(window)
+    assert "stopping the read of where the rotor rests (at 0 V)" in log
+    assert "move: warning: where the rotor rests: not read: aborted by the operator (Stop)" in log
+    with labrig.recording.open(Path(done.shown["file"])) as recording:
+        move, rest = recording.run(1), recording.run(2)
+        assert (move.status, move.ended_by) == ("aborted", "operator")
+        assert (rest.status, rest.ended_by) == ("aborted", "operator")
+        assert rest.end_reason == "aborted by the operator (Stop)"
+        assert rest.move is not None and math.isnan(rest.move.value_rad)  # no angle
+        assert rest.move.phases == ()  # no "rest" phase was read
+        # ended before its window was read, not after it (5 ms settle, 50 ms window)
+        assert rest.streams["displacement"].time_s[-1] < WHERE_SETTLE_S + WHERE_WINDOW_S
+    assert not window.running and panel.go_button.isEnabled()
+
+
+def test_a_read_of_where_the_rotor_rests_that_fails_is_said_in_the_log_not_on_stderr(
+    qtbot: QtBot,
+    make_window: Callable[..., MainWindow],
+    sim_rig: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The sensor reads out of range from 0.1 s on (the sim sensor flags every sample, as for
+    a rotor past its range): the move fails mid-coarse, and the read of where the rotor rests
+    that follows has no valid sample. That is said in the window's log, as a warning, where
+    the user looks, and not on the terminal's stderr."""
+    text = sim_rig.read_text(encoding="utf-8")
+    faults = "[faults]\nsensor_out_of_range_at_s = 0.1\nsensor_out_of_range_s = 100.0\n"
+    sim_rig.write_text(text.replace("[faults]", faults, 1), encoding="utf-8")
+    window = make_window(sim_rig)
+    panel = window.move_panel
+    type_into(qtbot, panel.target, "4")
+    capsys.readouterr()
+    done = finished(qtbot, panel, lambda: click(qtbot, panel.go_button))
+    assert isinstance(done, MoveDone) and done.end is not None and done.shown is not None
+    assert "left the sensor's range" in done.end.reason
+    assert done.shown["rest"] is None and done.end.safe.at_zero
+    (said,) = [line for line in log_of(window).splitlines() if "where the rotor rests" in line]
+    assert "move: warning: where the rotor rests: not read: " in said
+    assert "valid" in said  # why: mean_angle's word for it
+    assert "where the rotor rests" not in capsys.readouterr().err
+
+
+def test_what_a_move_could_not_keep_is_said_in_the_log_not_on_stderr(
+    qtbot: QtBot,
+    make_window: Callable[..., MainWindow],
+    sim_rig: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """`motor.positioner_state_file` in a folder that does not exist: the move completes and
+    what it learned cannot be kept; the warning is in the window's log, not on stderr."""
+    kept = tmp_path / "no such folder" / "learned.json"
+    with sim_rig.open("a", encoding="utf-8") as f:
+        f.write(f'[motor]\npositioner_state_file = "{kept.as_posix()}"\n')
+    window = make_window(sim_rig)
+    panel = window.move_panel
+    type_into(qtbot, panel.target, "1")
+    capsys.readouterr()
+    done = finished(qtbot, panel, lambda: click(qtbot, panel.go_button))
+    assert isinstance(done, MoveDone) and done.failure is None and done.error == ""
+    assert f"move: warning: {kept}: what the move learned was not kept: " in log_of(window)
+    assert "not kept" not in capsys.readouterr().err
+    assert not kept.exists()
