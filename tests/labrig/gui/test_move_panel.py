@@ -451,3 +451,48 @@ def test_what_a_move_could_not_keep_is_said_in_the_log_not_on_stderr(
     assert f"move: warning: {kept}: what the move learned was not kept: " in log_of(window)
     assert "not kept" not in capsys.readouterr().err
     assert not kept.exists()
+
+
+def test_closing_the_window_during_the_read_of_where_the_rotor_rests_ends_it_and_closes(
+    qtbot: QtBot, panel: MovePanel, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Esc stops the move; the window closed while the rest is read ends that read (it
+    waited for the whole read before) and closes at the safe state. Held as above."""
+    window = window_of(panel)
+    asked, resting, closing = threading.Event(), threading.Event(), threading.Event()
+
+    def hold_in_coarse(entered: PhaseEntered) -> None:  # on the engine's thread
+        if entered.phase is MovePhase.COARSE:
+            asked.wait(RUN_TIMEOUT_MS / 1000)
+
+    measured = HoldAndRead.measured
+
+    def hold_in_the_read(self: HoldAndRead, block: SampleBlock, stream: StreamTime) -> None:
+        if not resting.is_set():
+            resting.set()
+            closing.wait(RUN_TIMEOUT_MS / 1000)
+        measured(self, block, stream)
+
+    monkeypatch.setattr(HoldAndRead, "measured", hold_in_the_read)
+    panel.signals.phase.connect(hold_in_coarse, Qt.ConnectionType.DirectConnection)
+    type_into(qtbot, panel.target, "20")
+    with (
+        qtbot.waitSignal(window.closed, timeout=RUN_TIMEOUT_MS),
+        qtbot.waitSignal(panel.done, timeout=RUN_TIMEOUT_MS) as blocker,
+    ):
+        click(qtbot, panel.go_button)
+        qtbot.waitUntil(lambda: panel.phase_label.text() == "coarse", timeout=RUN_TIMEOUT_MS)
+        qtbot.keyClick(window, Qt.Key.Key_Escape)
+        asked.set()
+        qtbot.waitUntil(resting.is_set, timeout=RUN_TIMEOUT_MS)
+        window.close()  # the fixture confirms; the window waits for the safe state
+        assert window.isVisible() and panel.busy
+        closing.set()
+    done = blocker.args[0]
+    assert isinstance(done, MoveDone) and done.shown is not None and done.end is not None
+    assert done.end.ended_by is EndedBy.OPERATOR  # the move: Esc
+    assert done.shown["rest"] is None and done.shown["safe_state"]["at_zero"]
+    with labrig.recording.open(Path(done.shown["file"])) as recording:
+        rest = recording.run(2)
+        assert (rest.status, rest.ended_by) == ("aborted", "gui-close")
+    assert not window.session.connected  # the rig released once the read had stopped
