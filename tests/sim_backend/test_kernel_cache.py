@@ -31,7 +31,8 @@ from sim_backend import kernels
 x, cached, compiled = np.linspace(0.0, 1.0, 50), np.empty(50), np.empty(50)
 kernels.one_pole(x, 0.3, 0.0, cached)
 numba.njit(kernels.one_pole.py_func)(x, 0.3, 0.0, compiled)  # no cache: compiled here
-print(json.dumps([steps.tolist(), sheet[::500].tolist(), refreshed, bool((cached == compiled).all())]))
+same = bool((cached == compiled).all())
+print(json.dumps([steps.tolist(), sheet[::500].tolist(), refreshed, same]))
 """
 
 
