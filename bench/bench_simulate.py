@@ -1,8 +1,10 @@
 """The fused chain (issue 17): `simulate` x real time, the simulated bench's device chain and
 the bare integrator in ns per drive sample, the stages one after the other ("staged (same
-kernels)") and fused interleaved in one run. The staged loops are today's `Rotor.advance`,
-`SpaResponse` and device stages, which the fusion rewrote onto the same inlined kernels: the
-ratios are fused vs staged on those kernels, not vs the code before the fusion.
+kernels)") and fused interleaved in one run; then the `labrig simulate` command end to end in
+fresh processes (its start-up, 8, 100 and 800 s of drive) and where it passes 100x. The staged
+loops are today's `Rotor.advance`, `SpaResponse` and device stages, which the fusion rewrote onto
+the same inlined kernels: the ratios are fused vs staged on those kernels, not vs the code before
+the fusion.
 
 Run: .venv/bin/python bench/bench_simulate.py [--runs N] [--command-only] [--tree DIR]
 (--tree: time the `labrig simulate` command of another checkout, e.g. an older commit's
