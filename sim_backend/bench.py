@@ -399,22 +399,29 @@ class _SensorState:
             t_s = t_s[:count]
             if not count:
                 return
-        picked = sheet_m[
-            first_pick : first_pick + (count - 1) * self.decimation + 1 : self.decimation
-        ]
-        reading_m = self.model.range_m / 2 + picked
-        reading_m = reading_m + self.rng.normal(0.0, self.model.noise_m, count)
+        beyond = _NOWHERE
         if t_s is not None:
             beyond = f.sensor_window(t_s, f.sensor_out_of_range_at_s, f.sensor_out_of_range_s)
-            reading_m[beyond] = OVER_RANGE * self.model.range_m
+        # the noise as rng.normal(0, noise_m, count) draws it: the same standard normals,
+        # scaled in the loop, so a seeded run replays bit for bit
+        noise = self.rng.standard_normal(count)
         raw, measured_m = np.empty(count, np.int32), np.empty(count)
         status = np.empty(count, np.uint8)
-        _kernels.sensor_readout(
-            reading_m,
-            self.model.range_m,
-            self.model.output == "analog",
-            int(SampleStatus.OUT_OF_RANGE),
-            int(SampleStatus.VALID),
+        m = self.model
+        last_m = _kernels.sensor_block(
+            sheet_m,
+            first_pick,
+            self.decimation,
+            m.range_m / 2,
+            m.noise_m,
+            noise,
+            beyond,
+            OVER_RANGE * m.range_m,
+            m.range_m,
+            m.output == "analog",
+            _OUT_OF_RANGE,
+            _VALID,
+            self.offset_m,
             raw,
             measured_m,
             status,
@@ -426,11 +433,13 @@ class _SensorState:
             measured_m[lost], raw[lost] = np.nan, 0  # as the drivers report a lost frame
             lost_last = bool(lost[-1])
         if not lost_last:
-            self.last_reading_m = float(measured_m[-1])
-        self.blocks.append((first_k, measured_m - self.offset_m, status, raw))
+            self.last_reading_m = last_m
+        self.blocks.append((first_k, measured_m, status, raw))
         self.next_index = first_k + count
 
 
+_NOWHERE = np.zeros(0, np.bool_)  # no sample over range
+_OUT_OF_RANGE, _VALID = int(SampleStatus.OUT_OF_RANGE), int(SampleStatus.VALID)
 _kernels_compiled = False
 _kernels: Any = None  # sim_backend.kernels, imported (numba with it) by the first bench
 

@@ -461,6 +461,29 @@ def bench_chain(
     return limited, -1
 
 
+@_step
+def readout_sample(
+    reading_m: float, range_m: float, analog: bool, out_of_range: int, valid: int
+) -> tuple[Any, float, int]:
+    """One capaNCDT reading [m] as its output quantises it (the analog 0–10 V read by a
+    16-bit ±10 V AI card, or the 24-bit digital stream; rounding half to even, as np.round):
+    (AI code or count, metres, status: out of range past 0 … range_m)."""
+    lsb_v = 20.0 / 2**16
+    clipped = reading_m
+    if clipped < 0.0:  # np.clip's order: the lower bound, then the upper
+        clipped = 0.0
+    if clipped > range_m:
+        clipped = range_m
+    if analog:
+        raw = np.int32(np.rint(clipped / range_m * 10.0 / lsb_v))
+        measured_m = raw * lsb_v / 10.0 * range_m
+    else:
+        raw = np.int32(np.rint(clipped / range_m * 0xFFFFFF))
+        measured_m = raw / 0xFFFFFF * range_m
+    status = out_of_range if reading_m < 0.0 or reading_m > range_m else valid
+    return raw, measured_m, status
+
+
 @_jit
 def sensor_readout(
     reading_m: Any,
@@ -472,24 +495,47 @@ def sensor_readout(
     measured_out: Any,
     status_out: Any,
 ) -> None:
-    """The capaNCDT's readings [m] as its output quantises them (the analog 0–10 V read by
-    a 16-bit ±10 V AI card, or the 24-bit digital stream; rounding half to even, as
-    np.round) into AI codes or counts and metres, and their status (out of range past
-    0 … range_m)."""
-    lsb_v = 20.0 / 2**16
+    """The capaNCDT's readings [m] as its output quantises them (`readout_sample`) into AI
+    codes or counts, metres and their status."""
     for i in range(reading_m.shape[0]):
-        r = reading_m[i]
-        clipped = r
-        if clipped < 0.0:  # np.clip's order: the lower bound, then the upper
-            clipped = 0.0
-        if clipped > range_m:
-            clipped = range_m
-        if analog:
-            code = np.rint(clipped / range_m * 10.0 / lsb_v)
-            raw_out[i] = np.int32(code)
-            measured_out[i] = raw_out[i] * lsb_v / 10.0 * range_m
-        else:
-            code = np.rint(clipped / range_m * 0xFFFFFF)
-            raw_out[i] = np.int32(code)
-            measured_out[i] = raw_out[i] / 0xFFFFFF * range_m
-        status_out[i] = out_of_range if r < 0.0 or r > range_m else valid
+        raw_out[i], measured_out[i], status_out[i] = readout_sample(
+            reading_m[i], range_m, analog, out_of_range, valid
+        )
+
+
+@_jit
+def sensor_block(
+    sheet_m: Any,
+    first: int,
+    step: int,
+    mid_m: float,
+    noise_m: float,
+    noise: Any,
+    beyond: Any,
+    beyond_m: float,
+    range_m: float,
+    analog: bool,
+    out_of_range: int,
+    valid: int,
+    offset_m: float,
+    raw_out: Any,
+    measured_out: Any,
+    status_out: Any,
+) -> float:
+    """A block of capaNCDT samples from the sheet displacement [m] (`bench_chain`'s): every
+    ``step``-th sample from ``first``, at ``mid_m`` + it, plus its white noise (``noise``:
+    standard normal draws, scaled as numpy's normal(0, noise_m) scales them), ``beyond_m``
+    where ``beyond`` (empty: nowhere), quantised (`readout_sample`), less ``offset_m`` (the
+    zero): the operations numpy did on the block, in the same order, so the same numbers.
+    Returns the last reading [m] before the offset."""
+    measured_m = math.nan
+    for i in range(raw_out.shape[0]):
+        reading_m = mid_m + sheet_m[first + i * step]
+        reading_m = reading_m + (0.0 + noise_m * noise[i])  # numpy's normal: loc + scale·z
+        if beyond.shape[0] and beyond[i]:
+            reading_m = beyond_m
+        raw_out[i], measured_m, status_out[i] = readout_sample(
+            reading_m, range_m, analog, out_of_range, valid
+        )
+        measured_out[i] = measured_m - offset_m
+    return measured_m
