@@ -175,6 +175,8 @@ class _FusedRun:
         [step, overshoot, loss, any stuck, stuck at the rise's end] per cycle closed."""
         from sim_backend import kernels  # numba: imported on first use
 
+        if not 0 <= count <= self.total - self.done:  # past the run's end the loop never ends
+            raise ValueError(f"{count} samples asked, {self.total - self.done} left in the run")
         kept = count if keep else 0
         angle, velocity, stuck = np.empty(kept), np.empty(kept), np.empty(kept, dtype=np.bool_)
         rows = np.empty((count // self.period + 2, 5))

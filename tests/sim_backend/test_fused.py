@@ -13,7 +13,13 @@ import pytest
 
 from drivers.types import AmplifierSpec
 from labrig.analysis import StepSummary, analyse_cycles
-from labrig.simulation import LOSS_TOLERANCE, cycle_steps, simulate, simulate_cycles
+from labrig.simulation import (
+    LOSS_TOLERANCE,
+    _FusedRun,
+    cycle_steps,
+    simulate,
+    simulate_cycles,
+)
 from labrig.waveforms import MAX_SAMPLES, PowerDrive, SawtoothDrive, Waveform
 from sim_backend.bench import SensorModel, SimBench
 from sim_backend.physics import FrictionParams, Rotor, Trajectory, phi0_rad
@@ -123,6 +129,18 @@ def test_cycle_steps_run_past_the_cap_on_samples_built_at_once() -> None:
     short = cycle_steps(FrictionParams(load_kg=1e-3), drive, RATE_HZ, 4)
     assert steps.size == cycles
     np.testing.assert_allclose(steps[1:-1], short[2], rtol=1e-9)
+
+
+def test_a_run_refuses_samples_past_its_end() -> None:
+    """The loop closes its last cycle at the run's last sample; asked for more, its stretch
+    would be empty and it would spin forever (found in review), so the run refuses."""
+    params, drive = CASES["n10 1 g"]
+    run = _FusedRun(params, drive, RATE_HZ, 2)
+    run.advance(run.total - 3, keep=False)
+    with pytest.raises(ValueError, match="4 samples asked, 3 left"):
+        run.advance(4, keep=False)
+    _, rows = run.advance(3, keep=False)
+    assert rows.shape[0] == 1 and run.done == run.total  # the last cycle, closed at the end
 
 
 def bench(params: FrictionParams) -> SimBench:
