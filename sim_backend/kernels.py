@@ -2,11 +2,12 @@
 
 Every device and the rotor is one small per-sample function here (`slew_sample`,
 `one_pole_sample`, `biquad_sample`, `faults_sample`, `spa_sample`, `rotor_step`,
-`cycle_sample`); the loops are built from them: one per stage (what `filters`,
-`piezo_faults` and `Rotor` call, block by block) and the fused ones, which pass each sample
-through every stage in one loop without arrays between them (`spa_rotor` for
-`labrig.simulation`, `bench_chain` for the simulated bench). Both give the same numbers: the
-same operations on the same values in the same order (tests/sim_backend/test_fused.py).
+`cycle_sample`, `readout_sample`); the loops are built from them: one per stage (what
+`filters`, `piezo_faults` and `Rotor` call, block by block) and the fused ones, which pass each
+sample through every stage in one loop without arrays between them (`spa_rotor` for
+`labrig.simulation`, `bench_chain` and `sensor_block` for the simulated bench). Both give the
+same numbers: the same operations on the same values in the same order
+(tests/sim_backend/test_fused.py).
 
 The physics and its events are documented in `sim_backend.physics.integrator`, the SPA in
 `spa` and `piezo_faults`, the cycle windows in `labrig.analysis.steps.analyse_cycles`.
@@ -39,12 +40,15 @@ class _CacheLoadedAsCompiled(FunctionCache):
     numba's compiler lock, so no compilation in another thread sees the refresh skipped."""
 
     def load_overload(self, sig: Any, target_context: Any) -> Any:
-        rtsys.initialize(target_context)
-        target_context.refresh = _no_refresh  # shadows the method for this load only
-        try:
+        try:  # numba's internals (tested on 0.68): another numba may not have them
+            rtsys.initialize(target_context)
+            target_context.refresh = _no_refresh  # shadows the method for this load only
+            try:
+                return super().load_overload(sig, target_context)
+            finally:
+                del target_context.refresh
+        except Exception:  # then numba's own load: slower to start, the same code
             return super().load_overload(sig, target_context)
-        finally:
-            del target_context.refresh
 
 
 def _no_refresh() -> None:
