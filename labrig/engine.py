@@ -73,7 +73,9 @@ class RunControl:
         self._aborted = threading.Event()
         self.abort_reason = ""
         self.abort_by = EndedBy.OPERATOR  # the path that asked first (when `aborted`)
-        self._first = threading.Lock()  # a signal and the watchdog may ask at once
+        # a signal and the watchdog may ask at once; re-entrant, since a signal handler that
+        # asks runs on the thread that may hold it (a plain Lock would deadlock there)
+        self._first = threading.RLock()
         self._followers: list[RunControl] = []
 
     def follower(self) -> RunControl:
