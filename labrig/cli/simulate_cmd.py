@@ -201,7 +201,9 @@ def _json_rows(block: CycleBlock) -> str:
     text = _rows(_JSON_ROW, ",\n", block, 1.0, [json.dumps(m) for m in MODES])
     columns = (block.step_rad, block.overshoot_rad, block.loss_rad)
     if not all(np.isfinite(c).all() for c in columns):  # as json.dumps spells them
-        text = text.replace("nan", "NaN").replace("inf", "Infinity")
+        # values only (after a key's colon): a quoted mode name is never touched
+        text = text.replace(": nan", ": NaN").replace(": inf", ": Infinity")
+        text = text.replace(": -inf", ": -Infinity")
     return text
 
 
