@@ -21,7 +21,7 @@ from labrig.config import rig_from_text
 from labrig.config.resolve import physics_params
 from labrig.config.schema import FaultsConfig
 from labrig.recording.reader import Run
-from labrig.recording.reanalysis import run_timing
+from labrig.recording.reanalysis import recorded_physics, run_timing
 from labrig.rig import sim_bench
 from labrig.sequence import MECHANICAL
 
@@ -37,7 +37,6 @@ class Replay:
 
 def replay(run: Run, preset: str | None = None) -> Replay:
     from sim_backend.devices import SimAnalogOutput, SimSensor
-    from sim_backend.physics import FrictionParams
 
     recorded, drive_record = run.steps, run.drive
     if recorded is None or drive_record is None or STREAM not in run.streams:
@@ -48,7 +47,8 @@ def replay(run: Run, preset: str | None = None) -> Replay:
         raise ConfigError(f"run {run.number} was measured, not simulated: give --preset NAME")
     if preset is None:
         assert simulation is not None
-        params = FrictionParams(**simulation.physics)  # type: ignore[arg-type]
+        params = recorded_physics(run)
+        assert params is not None  # simulated
         seed, start, source = simulation.seed, dict(simulation.start), "the record"
     else:
         mechanics = {k: float(run.parameters[k]) for k in MECHANICAL if k in run.parameters}

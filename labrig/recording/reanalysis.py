@@ -53,14 +53,19 @@ def _modes(cycles: Sequence[CycleResult]) -> list[tuple[float, str]]:
 
 def _timing(run: Run) -> CycleTiming:
     """The timing the engine's plan read the run by, from its recorded rig and physics."""
+    return run_timing(run, _rig(run.rig_config_toml), recorded_physics(run))
+
+
+def recorded_physics(run: Run) -> FrictionParams | None:
+    """The physics a simulated run was recorded with (None: a measured run); a ConfigError
+    for a physics parameter this labrig does not know (an older or newer file)."""
     from sim_backend.physics import FrictionParams
 
     simulation = run.simulation
-    try:  # a TypeError: a physics parameter this labrig no longer knows (an older file)
-        params = None if simulation is None else FrictionParams(**simulation.physics)  # type: ignore[arg-type]
+    try:
+        return None if simulation is None else FrictionParams(**simulation.physics)  # type: ignore[arg-type]
     except TypeError as exc:
         raise ConfigError(f"run {run.number}: {exc}") from None
-    return run_timing(run, _rig(run.rig_config_toml), params)
 
 
 def run_timing(run: Run, config: RigConfig, params: FrictionParams | None) -> CycleTiming:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import h5py
 import pytest
 
 import labrig.recording
@@ -84,3 +85,17 @@ def test_replay_command_matches_cycles_by_index(
     assert rows["3"][1:4] == ["3.000", "3.000", "0.000"]  # cycle 3 against cycle 3
     assert rows["2"][1:3] == ["2.000", "-"]
     assert "4 cycles recorded, 3 replayed: 1 only recorded, 0 only replayed" in out
+
+
+def test_a_physics_parameter_this_labrig_does_not_know_is_one_line(
+    demo_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A file from another labrig, whose physics has a parameter this one lacks: replay says
+    so in one line (exit 2), as the reader's reanalysis does, not a TypeError."""
+    other = tmp_path / "other.h5"
+    other.write_bytes(demo_file.read_bytes())
+    with h5py.File(other, "r+") as f:
+        f["session_0001/run_0001/simulation/physics"].attrs["tomorrows_friction"] = 0.1
+    assert main(["replay", str(other), "--run", "1"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "run 1" in err and "tomorrows_friction" in err
