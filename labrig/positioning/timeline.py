@@ -26,7 +26,7 @@ class Segment:
 
     slip_start: int  # written sample where the slip that opened it began
     valid_from: int  # from here the rotor is at rest or in stick (the slip and a guard past)
-    cause: str  # "start", "cycle" or "edge"
+    cause: str  # "start", "cycle", "edge" (a fast edge outside park) or "release" (in park)
     direction: int = 0  # a cycle's direction
     edge_from_v: float = 0.0
     edge_to_v: float = 0.0
