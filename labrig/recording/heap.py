@@ -11,13 +11,13 @@ arenas' size growing ~0.5 MiB per virtual minute with the memory in use flat, an
 it. Setting the threshold turns the dynamic adjustment off, so those blocks keep coming from
 mmap and return to the OS whole when freed; the heaps hold only the small ones.
 
-Its price, measured (session 6, 5 interleaved rounds, load ~5): every such block is a fresh
-mapping, paid in page faults. Recording compressed (bench_recording's 1 MS/s drive and
-100 kS/s sensor, unpaced), HDF5's per-chunk filter buffers make ~7,000 more minor faults per
-second recorded, and the writer's CPU rises by a median x1.14 (~12 ms per second recorded);
-uncompressed, no difference. A threshold fixed above those buffers instead (640 KiB: faults
--60 %) put bench/soak.py's RSS trend back at +0.61 MiB per virtual minute (+0.05 with this
-one), so the cost is that of the flat memory.
+Its price, measured (session 6, 5 paired rounds at load ~5, 5 more at load 1-3): every such
+block is a fresh mapping, paid in page faults. Recording compressed (bench_recording's 1 MS/s
+drive and 100 kS/s sensor, unpaced), HDF5's per-chunk filter buffers make ~8,000 more minor
+faults per second recorded, and the writer's CPU rises by a median x1.14 (load ~5) to x1.34
+(load 1-3): 7 to 28 ms per second recorded; uncompressed, no difference. A threshold fixed
+above those buffers instead (640 KiB: faults -60 %) put bench/soak.py's RSS trend back at
++0.61 MiB per virtual minute (+0.05 with this one), so the cost is that of the flat memory.
 """
 
 from __future__ import annotations
