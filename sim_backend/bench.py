@@ -225,9 +225,9 @@ class SimBench:
         )
         if bad >= 0:  # the DAQ's checks let no non-finite volts through
             raise DeviceFault(f"simulated bench: SPA displacement not finite at sample {bad}")
-        amp.slew.level, amp.low_pass.level = float(amp_state[0]), float(amp_state[1])
+        amp.slew.level, amp.low_pass.level = amp_state.tolist()
         amp.slew.limited_samples += limited
-        sensor.low_pass.level = float(sensor_state[0])
+        sensor.low_pass.level = sensor_state.item()
         self.rotor.take_state(rotor_state)
         if daq_v.size:
             self.spa_v = amp.low_pass.level
@@ -279,6 +279,17 @@ class _OutputState:
     def take(self, ticks: int) -> np.ndarray:
         """The volts on every channel for the next ``ticks`` sample periods (read only: a
         written block that covers them is handed over as it is)."""
+        queue = self.queue
+        if self.running and self.regen_buffer is None and queue and queue[0].shape[1] >= ticks > 0:
+            # what the loop below does when the queue's head covers the ticks, without a list
+            head = queue[0]
+            chunk = head[:, :ticks]
+            if ticks < head.shape[1]:
+                queue[0] = head[:, ticks:]
+            else:
+                queue.popleft()
+            self._took(chunk)
+            return chunk
         chunks = []
         filled = 0
         while self.running and filled < ticks:
@@ -295,12 +306,7 @@ class _OutputState:
                 break
             chunks.append(chunk)
             filled += chunk.shape[1]
-            self.generated += chunk.shape[1]
-            self.hold_v = chunk[:, -1].copy()
-            if self.setup and self.setup.mode is OutputMode.FINITE:
-                self.to_generate -= chunk.shape[1]
-                if self.to_generate <= 0:
-                    self.running = False
+            self._took(chunk)
         if filled == ticks and len(chunks) == 1:
             return chunks[0]
         out = np.empty((self.hold_v.size, ticks))
@@ -310,6 +316,15 @@ class _OutputState:
             at += chunk.shape[1]
         out[:, filled:] = self.hold_v[:, None]  # then the card holds its last value
         return out
+
+    def _took(self, chunk: np.ndarray) -> None:
+        """``chunk`` was generated: count it, hold its last volts, end a finite task."""
+        self.generated += chunk.shape[1]
+        self.hold_v = chunk[:, -1].copy()
+        if self.setup and self.setup.mode is OutputMode.FINITE:
+            self.to_generate -= chunk.shape[1]
+            if self.to_generate <= 0:
+                self.running = False
 
     def _run_dry(self) -> None:
         self.running = False
@@ -357,6 +372,7 @@ class _SensorState:
         self.offset_m = 0.0
         self.last_reading_m = model.range_m / 2
         self.blocks: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._noise = np.empty(0)  # the draws of a block, reused: only its readings are kept
 
     def arm(self, sync_on_ao: bool, now_tick: int) -> None:
         self.armed, self.sync_on_ao, self.next_index, self.blocks = True, sync_on_ao, 0, []
@@ -404,7 +420,9 @@ class _SensorState:
             beyond = f.sensor_window(t_s, f.sensor_out_of_range_at_s, f.sensor_out_of_range_s)
         # the noise as rng.normal(0, noise_m, count) draws it: the same standard normals,
         # scaled in the loop, so a seeded run replays bit for bit
-        noise = self.rng.standard_normal(count)
+        if self._noise.size < count:
+            self._noise = np.empty(count)
+        noise = self.rng.standard_normal(out=self._noise[:count])
         raw, measured_m = np.empty(count, np.int32), np.empty(count)
         status = np.empty(count, np.uint8)
         m = self.model

@@ -110,7 +110,9 @@ class Rotor:
             raise ConfigError(f"rate_hz={rate_hz!r} is not allowed: it must be a finite number > 0")
         self._params = params
         self._rate_hz = float(rate_hz)
-        self._state = state if state is not None else RotorState()
+        self._state: RotorState | None = state if state is not None else RotorState()
+        # the state array a loop last advanced (see `take_state`), while `_state` is None
+        self._carried = np.zeros(5)
         i_eff = params.inertia_eff_kg_m2
         # what the loops take: dt, 1/R, and M_L, M_s, M_k over I_eff [rad/s²]
         self.kernel_args = (
@@ -137,11 +139,16 @@ class Rotor:
     @property
     def state(self) -> RotorState:
         """The state after the last sample fed."""
+        if self._state is None:  # made when asked, not after every block
+            angle, velocity, direction, prev, prev2 = self._carried.tolist()
+            self._state = RotorState(angle, velocity, int(direction), prev, prev2)
         return self._state
 
     def state_array(self) -> np.ndarray:
         """The state as the loops carry it: [angle, velocity, slip direction, x[k−1], x[k−2]]."""
         s = self._state
+        if s is None:
+            return self._carried.copy()
         return np.array(
             [
                 s.angle_rad,
@@ -153,14 +160,9 @@ class Rotor:
         )
 
     def take_state(self, state: np.ndarray) -> None:
-        """Carry on from ``state`` (a `state_array` a loop advanced)."""
-        self._state = RotorState(
-            angle_rad=float(state[0]),
-            velocity_rad_s=float(state[1]),
-            slip_direction=int(state[2]),
-            drive_prev_m=float(state[3]),
-            drive_prev2_m=float(state[4]),
-        )
+        """Carry on from ``state`` (a `state_array` a loop advanced; the rotor keeps it, the
+        caller lets it go)."""
+        self._carried, self._state = state, None
 
     def advance(self, spa_displacement_m: np.ndarray, *, events: bool = False) -> Trajectory:
         """Integrate over the next samples of SPA displacement [m].
