@@ -93,6 +93,11 @@ class SimBench:
         self.spa_v = 0.0  # last voltage at the SPA, for monitors
         self.run_start: dict[str, float] = {}  # the state `start_run` saw, for the record
         self._rotor_state_file: Path | None = None  # see `keep_rotor_state`
+        # what `_chain` reuses: the levels its loop carries (amplifier slew and low-pass,
+        # sensor low-pass) and the sheet displacement it returns
+        self._chain_levels = np.zeros(3)
+        self._amp_levels, self._sensor_level = self._chain_levels[:2], self._chain_levels[2:]
+        self._sheet_m = np.empty(0)
         _compile_kernels_once(self)
 
     @property
@@ -198,12 +203,16 @@ class SimBench:
         """DAQ volts on the drive channel through amplifier, SPA, rotor and the sensor's
         bandwidth, in one compiled loop (`kernels.bench_chain`: the same numbers as
         `_AmplifierState.output`, `SpaResponse`, `Rotor.advance` and
-        `_SensorState.front_end` in turn); returns the sensing sheet's displacement [m]."""
+        `_SensorState.front_end` in turn); returns the sensing sheet's displacement [m], in
+        a buffer the next call overwrites."""
         amp, spec, sensor = self.amp, self.amp.spec, self.sensor
-        amp_state = np.array([amp.slew.level, amp.low_pass.level])
-        sensor_state = np.array([sensor.low_pass.level])
-        rotor_state = self.rotor.state_array()
-        sheet_m = np.empty(daq_v.shape[0])
+        levels = self._chain_levels
+        levels[0], levels[1], levels[2] = amp.slew.level, amp.low_pass.level, sensor.low_pass.level
+        rotor_state = self.rotor.loop_state()
+        ticks = daq_v.shape[0]
+        if self._sheet_m.size < ticks:
+            self._sheet_m = np.empty(ticks)
+        sheet_m = self._sheet_m[:ticks]
         limited, bad = _kernels.bench_chain(
             np.ascontiguousarray(daq_v, dtype=np.float64),
             (
@@ -214,20 +223,19 @@ class SimBench:
                 amp.slew.max_step,
                 amp.low_pass.alpha,
             ),
-            amp_state,
+            self._amp_levels,
             self.spa.kernel_args,
             self.spa.resonance_state,
             self.rotor.kernel_args,
             rotor_state,
             (self.sensor_model.radius_m, sensor.low_pass.alpha),
-            sensor_state,
+            self._sensor_level,
             sheet_m,
         )
         if bad >= 0:  # the DAQ's checks let no non-finite volts through
             raise DeviceFault(f"simulated bench: SPA displacement not finite at sample {bad}")
-        amp.slew.level, amp.low_pass.level = amp_state.tolist()
+        amp.slew.level, amp.low_pass.level, sensor.low_pass.level = levels.tolist()
         amp.slew.limited_samples += limited
-        sensor.low_pass.level = sensor_state.item()
         self.rotor.take_state(rotor_state)
         if daq_v.size:
             self.spa_v = amp.low_pass.level

@@ -57,20 +57,20 @@ class SimSensor(DisplacementSensor):
         return self._collect()
 
     def _collect(self) -> SampleBlock:
-        state, dt_s = self._bench.sensor, self._bench.sensor.decimation / self._bench.rate_hz
-        first = state.blocks[0][0] if state.blocks else state.next_index
+        bench = self._bench
+        state = bench.sensor
+        dt_s = state.decimation / bench.rate_hz
         parts = state.blocks
         state.blocks = []
         if len(parts) == 1:  # as a read usually finds them: one block, nothing to join
-            _, displacement, status, raw = parts[0]
+            first, displacement, status, raw = parts[0]
         else:
+            first = parts[0][0] if parts else state.next_index
             displacement = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
             status = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0, np.uint8)
             raw = np.concatenate([p[3] for p in parts]) if parts else np.zeros(0, np.int32)
         # sample k is taken at the end of tick k·decimation after the trigger
-        return SampleBlock(
-            first * dt_s + 1 / self._bench.rate_hz, dt_s, first, displacement, status, raw
-        )
+        return SampleBlock(first * dt_s + 1 / bench.rate_hz, dt_s, first, displacement, status, raw)
 
     def stop(self) -> None:
         self._bench.sensor.armed = False

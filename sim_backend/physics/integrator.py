@@ -111,8 +111,9 @@ class Rotor:
         self._params = params
         self._rate_hz = float(rate_hz)
         self._state: RotorState | None = state if state is not None else RotorState()
-        # the state array a loop last advanced (see `take_state`), while `_state` is None
-        self._carried = np.zeros(5)
+        # the state as a `state_array` when one is in step with it (see `take_state` and
+        # `loop_state`); `_state` is None until asked for after a loop advanced it
+        self._carried: np.ndarray | None = None
         i_eff = params.inertia_eff_kg_m2
         # what the loops take: dt, 1/R, and M_L, M_s, M_k over I_eff [rad/s²]
         self.kernel_args = (
@@ -140,15 +141,17 @@ class Rotor:
     def state(self) -> RotorState:
         """The state after the last sample fed."""
         if self._state is None:  # made when asked, not after every block
+            assert self._carried is not None
             angle, velocity, direction, prev, prev2 = self._carried.tolist()
             self._state = RotorState(angle, velocity, int(direction), prev, prev2)
         return self._state
 
     def state_array(self) -> np.ndarray:
         """The state as the loops carry it: [angle, velocity, slip direction, x[k−1], x[k−2]]."""
-        s = self._state
-        if s is None:
+        if self._carried is not None:
             return self._carried.copy()
+        s = self._state
+        assert s is not None
         return np.array(
             [
                 s.angle_rad,
@@ -163,6 +166,14 @@ class Rotor:
         """Carry on from ``state`` (a `state_array` a loop advanced; the rotor keeps it, the
         caller lets it go)."""
         self._carried, self._state = state, None
+
+    def loop_state(self) -> np.ndarray:
+        """The rotor's own `state_array`, for a loop that advances it in place and then
+        hands it to `take_state` (or leaves it untouched, as the loops do when they stop at
+        a non-finite sample): no copy per block."""
+        if self._carried is None:
+            self._carried = self.state_array()
+        return self._carried
 
     def advance(self, spa_displacement_m: np.ndarray, *, events: bool = False) -> Trajectory:
         """Integrate over the next samples of SPA displacement [m].
