@@ -345,17 +345,13 @@ def log_of(window: MainWindow) -> str:
     return window.sequence_panel.log_view.toPlainText()
 
 
-def test_a_stop_during_the_read_of_where_the_rotor_rests_ends_that_read_at_0_v(
-    qtbot: QtBot, panel: MovePanel, outputs: dict[str, int], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The first Stop ends the move, and the read of where the rotor rests follows it (it is
-    what tells the user where the rotor is); a Stop during that read ends it at 0 V, before
-    its window is read: the file records the read aborted by the operator, the log says the
-    rest was not read. The engine's thread is held in the move's coarse phase, then at the
-    read's first sensor block, until the GUI has asked: both Stops come where they are meant
-    to whatever the machine's speed."""
-    window = window_of(panel)
-    asked, resting, asked_again = threading.Event(), threading.Event(), threading.Event()
+def hold_in_coarse_then_in_the_read(
+    panel: MovePanel, monkeypatch: pytest.MonkeyPatch
+) -> tuple[threading.Event, threading.Event, threading.Event]:
+    """Hold the engine's thread when the move enters coarse until the first event is set,
+    then at the rest read's first sensor block (it sets the second) until the third is set:
+    the GUI's actions land where a test means them whatever the machine's speed."""
+    asked, resting, released = threading.Event(), threading.Event(), threading.Event()
 
     def hold_in_coarse(entered: PhaseEntered) -> None:  # on the engine's thread
         if entered.phase is MovePhase.COARSE:
@@ -366,11 +362,25 @@ def test_a_stop_during_the_read_of_where_the_rotor_rests_ends_that_read_at_0_v(
     def hold_in_the_read(self: HoldAndRead, block: SampleBlock, stream: StreamTime) -> None:
         if not resting.is_set():  # on the engine's thread: the read's first block
             resting.set()
-            asked_again.wait(RUN_TIMEOUT_MS / 1000)
+            released.wait(RUN_TIMEOUT_MS / 1000)
         measured(self, block, stream)
 
     monkeypatch.setattr(HoldAndRead, "measured", hold_in_the_read)
     panel.signals.phase.connect(hold_in_coarse, Qt.ConnectionType.DirectConnection)
+    return asked, resting, released
+
+
+def test_a_stop_during_the_read_of_where_the_rotor_rests_ends_that_read_at_0_v(
+    qtbot: QtBot, panel: MovePanel, outputs: dict[str, int], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The first Stop ends the move, and the read of where the rotor rests follows it (it is
+    what tells the user where the rotor is); a Stop during that read ends it at 0 V, before
+    its window is read: the file records the read aborted by the operator, the log says the
+    rest was not read. The engine's thread is held in the move's coarse phase, then at the
+    read's first sensor block, until the GUI has asked: both Stops come where they are meant
+    to whatever the machine's speed."""
+    window = window_of(panel)
+    asked, resting, asked_again = hold_in_coarse_then_in_the_read(panel, monkeypatch)
     type_into(qtbot, panel.target, "20")
     with qtbot.waitSignal(panel.done, timeout=RUN_TIMEOUT_MS) as blocker:
         click(qtbot, panel.go_button)
@@ -459,22 +469,7 @@ def test_closing_the_window_during_the_read_of_where_the_rotor_rests_ends_it_and
     """Esc stops the move; the window closed while the rest is read ends that read (it
     waited for the whole read before) and closes at the safe state. Held as above."""
     window = window_of(panel)
-    asked, resting, closing = threading.Event(), threading.Event(), threading.Event()
-
-    def hold_in_coarse(entered: PhaseEntered) -> None:  # on the engine's thread
-        if entered.phase is MovePhase.COARSE:
-            asked.wait(RUN_TIMEOUT_MS / 1000)
-
-    measured = HoldAndRead.measured
-
-    def hold_in_the_read(self: HoldAndRead, block: SampleBlock, stream: StreamTime) -> None:
-        if not resting.is_set():
-            resting.set()
-            closing.wait(RUN_TIMEOUT_MS / 1000)
-        measured(self, block, stream)
-
-    monkeypatch.setattr(HoldAndRead, "measured", hold_in_the_read)
-    panel.signals.phase.connect(hold_in_coarse, Qt.ConnectionType.DirectConnection)
+    asked, resting, closing = hold_in_coarse_then_in_the_read(panel, monkeypatch)
     type_into(qtbot, panel.target, "20")
     with (
         qtbot.waitSignal(window.closed, timeout=RUN_TIMEOUT_MS),
